@@ -1,0 +1,69 @@
+"""What every 50 Hz controller shares: its ports, its rate and its action history."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from drake_metaloco import robot
+from drake_metaloco.observation import OBSERVATION_SIZE
+
+CONTROL_PERIOD_S = 1.0 / 50.0
+HISTORY_LENGTH = 3  # the sampler draws each action from the previous three
+
+
+class JointTargetController(LeafSystem):
+    """Base of the 50 Hz controllers that send desired joint positions to the PD.
+
+    The discrete state holds the last three actions, oldest first; the output is the
+    newest. Subclasses implement `NextAction`; the update runs at t = 0, 0.02, … so
+    the first action is chosen from the first observation.
+
+    .. pydrake_system::
+
+        name: JointTargetController
+        input_ports:
+        - observation
+        - commanded_forward_velocity
+        output_ports:
+        - desired_joint_positions
+    """
+
+    def __init__(self, period: float = CONTROL_PERIOD_S) -> None:
+        super().__init__()
+        self._observation_port = self.DeclareVectorInputPort("observation", OBSERVATION_SIZE)
+        self._command_port = self.DeclareVectorInputPort("commanded_forward_velocity", 1)
+        nominal = robot.nominal_joint_positions()
+        self._history_index = self.DeclareDiscreteState(np.tile(nominal, HISTORY_LENGTH))
+        self._seed_index = self.DeclareNumericParameter(BasicVector([0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateAction)
+        self.DeclareVectorOutputPort(
+            "desired_joint_positions", robot.NUM_JOINTS, self.CalcDesiredJointPositions,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    def SetSeed(self, context: Context, seed: int) -> None:
+        context.get_mutable_numeric_parameter(self._seed_index).SetAtIndex(0, float(seed))
+
+    def seed(self, context: Context) -> int:
+        return int(context.get_numeric_parameter(self._seed_index).GetAtIndex(0))
+
+    def action_history(self, context: Context) -> np.ndarray:
+        """The last three actions, shape (3, 12), oldest first."""
+        history = context.get_discrete_state(self._history_index).get_value()
+        return np.asarray(history).reshape(HISTORY_LENGTH, robot.NUM_JOINTS)
+
+    def step_index(self, context: Context) -> int:
+        return int(round(context.get_time() / CONTROL_PERIOD_S))
+
+    def NextAction(self, context: Context, history: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _UpdateAction(self, context: Context, discrete_state: DiscreteValues) -> None:
+        history = self.action_history(context)
+        action = np.asarray(self.NextAction(context, history), dtype=float)
+        updated = np.concatenate([history[1:].ravel(), action])
+        discrete_state.set_value(self._history_index, updated)
+
+    def CalcDesiredJointPositions(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self.action_history(context)[-1])

@@ -1,0 +1,171 @@
+"""The stepping loop: one episode of a scenario diagram, at the 50 Hz control boundaries.
+
+Between `AdvanceTo` calls the loop applies the perturbations that must change the
+plant's or SceneGraph's context (friction, blocked motors, amputation) and logs the
+transition (s, a, s′) the learning uses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context
+
+from drake_metaloco import robot
+from drake_metaloco.controllers.base import CONTROL_PERIOD_S
+from drake_metaloco.diagram import ScenarioDiagram
+from drake_metaloco.observation import FORWARD_VELOCITY, PITCH, ROLL
+
+FALL_ANGLE_RAD = math.pi / 4
+
+
+@dataclasses.dataclass
+class EpisodeLog:
+    """What an episode did, sampled at the 50 Hz control boundaries.
+
+    `observations` has one more row than `actions`: observation k is the state in which
+    action k was chosen, observation k + 1 the state it led to.
+    """
+
+    times_s: np.ndarray  # (T + 1,)
+    observations: np.ndarray  # (T + 1, 34)
+    actions: np.ndarray  # (T, 12) desired joint positions
+    commands: np.ndarray  # (T,) commanded forward velocity
+    base_positions: np.ndarray  # (T + 1, 3) world frame
+    fell_at_s: float | None
+    wall_time_s: float
+    extras: dict = dataclasses.field(default_factory=dict)  # controller-specific time series
+
+    @property
+    def fell(self) -> bool:
+        return self.fell_at_s is not None
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.times_s[-1] - self.times_s[0])
+
+
+def has_fallen(observation: np.ndarray) -> bool:
+    return abs(observation[ROLL]) > FALL_ANGLE_RAD or abs(observation[PITCH]) > FALL_ANGLE_RAD
+
+
+class EpisodeRunner:
+    """Runs episodes of one built scenario, reusing its diagram and simulator."""
+
+    def __init__(self, systems: ScenarioDiagram) -> None:
+        self.systems = systems
+        self._simulator = Simulator(systems.diagram)
+        self._default_context = systems.diagram.CreateDefaultContext()
+        base = systems.plant.GetBodyByName("base")
+        self._base_position = slice(base.floating_positions_start() + 4,
+                                    base.floating_positions_start() + 7)
+
+    @property
+    def simulator(self) -> Simulator:
+        return self._simulator
+
+    def run(
+        self,
+        *,
+        duration_s: float,
+        seed: int = 0,
+        record: bool = False,
+        step_callback=None,
+    ) -> EpisodeLog:
+        """Simulates from the nominal stance for `duration_s`, or until a fall, where the
+        authors' code ends an episode too.
+
+        `step_callback(step, root_context)` is called at every control boundary, after
+        the context perturbations (e.g. to collect controller diagnostics).
+        """
+        systems = self.systems
+        context = self._simulator.get_mutable_context()
+        context.SetTimeStateAndParametersFrom(self._default_context)
+        systems.SetSeed(context, seed)
+        for perturbation in systems.context_perturbations:
+            if hasattr(perturbation, "ShowInMeshcat"):
+                perturbation.ShowInMeshcat()
+        if record and systems.visualizer is not None:
+            systems.visualizer.DeleteRecording()
+            systems.visualizer.StartRecording(False)
+        self._simulator.Initialize()
+
+        num_steps = int(round(duration_s / CONTROL_PERIOD_S))
+        plant_context = systems.plant.GetMyContextFromRoot(context)
+        observation_port = systems.observation.get_output_port()
+        action_port = systems.controller.GetOutputPort("desired_joint_positions")
+        command_port = systems.command.get_output_port()
+        observation_context = systems.observation.GetMyContextFromRoot(context)
+        controller_context = systems.controller.GetMyContextFromRoot(context)
+        command_context = systems.command.GetMyContextFromRoot(context)
+
+        times, observations, actions, commands, positions = [], [], [], [], []
+        def log_boundary() -> bool:
+            observation = observation_port.Eval(observation_context).copy()
+            times.append(context.get_time())
+            observations.append(observation)
+            positions.append(systems.plant.GetPositions(plant_context)[self._base_position].copy())
+            return has_fallen(observation)
+
+        fell_at_s = None
+        start = time.perf_counter()
+        for step in range(num_steps + 1):
+            systems.ApplyContextPerturbations(context)
+            if step_callback is not None:
+                step_callback(step, context)
+            if log_boundary():
+                fell_at_s = context.get_time()
+                break
+            if step == num_steps:
+                break
+            commands.append(command_port.Eval(command_context)[0])
+            self._simulator.AdvanceTo((step + 1) * CONTROL_PERIOD_S)
+            # The action chosen at the previous boundary, held until this one.
+            actions.append(action_port.Eval(controller_context).copy())
+        wall_time_s = time.perf_counter() - start
+
+        if record and systems.visualizer is not None:
+            systems.visualizer.StopRecording()
+            systems.visualizer.PublishRecording()
+        return EpisodeLog(
+            times_s=np.asarray(times),
+            observations=np.asarray(observations),
+            actions=np.asarray(actions).reshape(-1, robot.NUM_JOINTS),
+            commands=np.asarray(commands),
+            base_positions=np.asarray(positions),
+            fell_at_s=fell_at_s,
+            wall_time_s=wall_time_s,
+        )
+
+
+def episode_metrics(log: EpisodeLog) -> dict:
+    """The metrics every controller reports (see `simulate --metrics-json`)."""
+    start, end = log.base_positions[0], log.base_positions[-1]
+    elapsed = max(log.duration_s, 1e-9)
+    if len(log.actions) >= 4:
+        jerk = np.diff(log.actions, n=3, axis=0) / CONTROL_PERIOD_S**3
+        jerk_rms = float(np.sqrt(np.mean(jerk**2)))
+    else:
+        jerk_rms = 0.0
+    forward_velocity = log.observations[:, FORWARD_VELOCITY]
+    metrics = {
+        "duration_s": round(log.duration_s, 6),
+        "distance_m": float(end[0] - start[0]),
+        "lateral_drift_m": float(end[1] - start[1]),
+        "fell": log.fell,
+        "fell_at_s": log.fell_at_s,
+        "mean_forward_velocity_mps": float((end[0] - start[0]) / elapsed),
+        "max_abs_roll_rad": float(np.max(np.abs(log.observations[:, ROLL]))),
+        "max_abs_pitch_rad": float(np.max(np.abs(log.observations[:, PITCH]))),
+        "desired_joint_jerk_rms": jerk_rms,
+        "wall_time_s": log.wall_time_s,
+        "realtime_factor": log.duration_s / max(log.wall_time_s, 1e-9),
+    }
+    if len(log.commands) and np.ptp(log.commands) > 0:
+        error = forward_velocity[1:] - log.commands
+        metrics["velocity_rmse_mps"] = float(np.sqrt(np.mean(error**2)))
+    return metrics

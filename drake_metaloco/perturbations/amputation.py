@@ -1,0 +1,101 @@
+"""Amputation: a leg's lower part gone from a time on, with state and action sizes kept."""
+
+from __future__ import annotations
+
+from pydrake.geometry import Meshcat, Role, SceneGraph
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import SpatialInertia
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from drake_metaloco import robot
+
+# Mass left on the amputated lower leg: small enough not to matter, large enough
+# to keep the mass matrix well conditioned.
+_REMAINING_MASS_KG = 1e-5
+
+
+class Amputation(LeafSystem):
+    """Removes a leg's lower part (calf and foot) from `start_s` on.
+
+    The knee is locked, the lower leg keeps a negligible mass and loses its proximity
+    role, so it no longer touches anything; the joints stay in the state and the
+    controllers keep commanding all 12 (as a real robot's would). In a Meshcat
+    recording the part disappears at `start_s`.
+
+    .. pydrake_system::
+
+        name: Amputation
+        output_ports:
+        - amputated
+
+    Args:
+        plant, scene_graph: the SpotMicro plant and its SceneGraph.
+        leg: one of `robot.LEG_NAMES`.
+        start_s: when the part is gone (0 for a robot that starts on three legs).
+        meshcat: where the replay is recorded, if any.
+        meshcat_prefix: the MeshcatVisualizer's prefix for illustration geometry.
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        scene_graph: SceneGraph,
+        leg: str,
+        start_s: float = 0.0,
+        *,
+        meshcat: Meshcat | None = None,
+        meshcat_prefix: str = "visualizer",
+    ) -> None:
+        super().__init__()
+        body_name = robot.lower_leg_body_name(leg)  # validates the leg
+        self._plant = plant
+        self._scene_graph = scene_graph
+        self._leg = leg
+        self._start_s = start_s
+        self._lower_leg = plant.GetBodyByName(body_name)
+        self._knee = plant.GetJointByName(f"{leg}_knee")
+        inspector = scene_graph.model_inspector()
+        frame_id = plant.GetBodyFrameIdOrThrow(self._lower_leg.index())
+        self._proximity_ids = tuple(inspector.GetGeometries(frame_id, Role.kProximity))
+        self._meshcat = meshcat
+        self._meshcat_path = f"{meshcat_prefix}/{robot.MODEL_INSTANCE_NAME}/{body_name}"
+        self.DeclareVectorOutputPort("amputated", 1, self.CalcAmputated)
+
+    @property
+    def leg(self) -> str:
+        return self._leg
+
+    def amputated_at(self, time: float) -> bool:
+        return time >= self._start_s
+
+    def CalcAmputated(self, context: Context, output: BasicVector) -> None:
+        output.SetAtIndex(0, float(self.amputated_at(context.get_time())))
+
+    def is_applied(self, root_context: Context) -> bool:
+        """Whether the part is gone in this context."""
+        scene_graph_context = self._scene_graph.GetMyContextFromRoot(root_context)
+        inspector = self._scene_graph.get_query_output_port().Eval(scene_graph_context).inspector()
+        return all(inspector.GetProximityProperties(g) is None for g in self._proximity_ids)
+
+    def ApplyToContext(self, root_context: Context) -> None:
+        time = root_context.get_time()
+        if not self.amputated_at(time) or self.is_applied(root_context):
+            return
+        plant_context = self._plant.GetMyMutableContextFromRoot(root_context)
+        scene_graph_context = self._scene_graph.GetMyMutableContextFromRoot(root_context)
+        for geometry_id in self._proximity_ids:
+            self._scene_graph.RemoveRole(
+                scene_graph_context, self._plant.get_source_id(), geometry_id, Role.kProximity
+            )
+        self._lower_leg.SetSpatialInertiaInBodyFrame(
+            plant_context, SpatialInertia.SolidSphereWithMass(_REMAINING_MASS_KG, 0.005)
+        )
+        self._knee.set_angular_rate(plant_context, 0.0)
+        self._knee.Lock(plant_context)
+        if self._meshcat is not None:
+            self._meshcat.SetProperty(self._meshcat_path, "visible", False, time_in_recording=time)
+
+    def ShowInMeshcat(self) -> None:
+        """Makes the part visible again (at the start of a new recording)."""
+        if self._meshcat is not None:
+            self._meshcat.SetProperty(self._meshcat_path, "visible", True, time_in_recording=0.0)

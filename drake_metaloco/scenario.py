@@ -1,0 +1,188 @@
+"""Scenarios: dataclasses loaded from YAML with Drake's `yaml_load_typed`.
+
+One YAML file (`scenarios.yaml` beside this module) holds many named scenarios; a
+scenario can be overridden a second time by YAML text, as in Drake's `hardware_sim`.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed needs real types.
+import dataclasses
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Optional
+
+from pydrake.common.yaml import yaml_load_file, yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+
+from drake_metaloco import robot
+from drake_metaloco.plant import default_plant_config
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be loaded or cannot be simulated; the message says why."""
+
+
+@dataclasses.dataclass
+class FrictionConfig:
+    """Piecewise-linear friction coefficient μ(t); a repeated time is a step."""
+
+    times_s: list[float] = dataclasses.field(default_factory=lambda: [0.0])
+    values: list[float] = dataclasses.field(default_factory=lambda: [0.8])
+
+
+@dataclasses.dataclass
+class PushConfig:
+    """A force (N, world frame) on the base during [start_s, start_s + duration_s)."""
+
+    start_s: float = 0.0
+    duration_s: float = 0.2
+    force_N: list[float] = dataclasses.field(default_factory=lambda: [0.0, 10.0, 0.0])
+
+
+@dataclasses.dataclass
+class MotorFaultConfig:
+    """A joint blocked at `angle_rad` (None: where it is) during [start_s, end_s)."""
+
+    joint: str = "front_right_hip_pitch"
+    angle_rad: Optional[float] = None  # noqa: UP045 (yaml_load_typed)
+    start_s: float = 0.0
+    end_s: float = math.inf
+
+
+@dataclasses.dataclass
+class AmputationConfig:
+    """A leg's lower part gone from `start_s` on."""
+
+    leg: str = "front_right"
+    start_s: float = 0.0
+
+
+@dataclasses.dataclass
+class VelocityCommandConfig:
+    """The commanded forward velocity: piecewise linear, or random when the interval > 0."""
+
+    times_s: list[float] = dataclasses.field(default_factory=lambda: [0.0])
+    values: list[float] = dataclasses.field(default_factory=lambda: [0.5])
+    random_interval_s: float = 0.0
+    random_low: float = -0.2
+    random_high: float = 0.5
+
+
+@dataclasses.dataclass
+class Scenario:
+    """Everything that defines an episode except the controller and the seed."""
+
+    description: str = ""
+    duration_s: float = 10.0
+    plant_config: MultibodyPlantConfig = dataclasses.field(default_factory=default_plant_config)
+    friction: FrictionConfig = dataclasses.field(default_factory=FrictionConfig)
+    pushes: list[PushConfig] = dataclasses.field(default_factory=list)
+    motor_faults: list[MotorFaultConfig] = dataclasses.field(default_factory=list)
+    amputations: list[AmputationConfig] = dataclasses.field(default_factory=list)
+    command: VelocityCommandConfig = dataclasses.field(default_factory=VelocityCommandConfig)
+
+
+def default_scenarios_file() -> Path:
+    return Path(str(resources.files("drake_metaloco").joinpath("scenarios.yaml")))
+
+
+def scenario_names(filename: Path | None = None) -> list[str]:
+    """The names of the scenarios in a file, in file order."""
+    path = filename or default_scenarios_file()
+    data = _read_yaml(path)
+    return list(data.keys())
+
+
+def scenario_descriptions(filename: Path | None = None) -> dict[str, str]:
+    path = filename or default_scenarios_file()
+    return {name: str(entry.get("description", "")) for name, entry in _read_yaml(path).items()}
+
+
+def _read_yaml(path: Path) -> dict:
+    if not Path(path).is_file():
+        raise ScenarioError(f"scenario file {path} does not exist")
+    try:
+        data = yaml_load_file(str(path))
+    except Exception as error:  # Drake raises RuntimeError; yaml-cpp errors vary.
+        raise ScenarioError(f"malformed YAML in {path}: {_one_line(error)}") from None
+    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+        raise ScenarioError(f"{path} must map scenario names to scenarios")
+    return data
+
+
+def load_scenario(
+    name: str = "default",
+    *,
+    filename: Path | None = None,
+    text: str | None = None,
+) -> Scenario:
+    """Loads the scenario `name` from `filename` (the shipped file by default).
+
+    `text`, YAML for a Scenario, then overrides its fields. Raises ScenarioError with
+    the valid choices for an unknown name, malformed YAML or impossible values.
+    """
+    path = Path(filename) if filename is not None else default_scenarios_file()
+    names = scenario_names(path)
+    if name not in names:
+        raise ScenarioError(f"unknown scenario {name!r}; valid scenarios: {', '.join(names)}")
+    try:
+        scenario = yaml_load_typed(
+            schema=Scenario, filename=str(path), child_name=name, defaults=Scenario()
+        )
+        if text:
+            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+    except Exception as error:
+        source = "--scenario-text" if text else str(path)
+        raise ScenarioError(f"invalid scenario {name!r} in {source}: {_one_line(error)}") from None
+    validate_scenario(scenario)
+    return scenario
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split())
+
+
+def validate_scenario(scenario: Scenario) -> None:
+    """Raises ScenarioError naming the first impossible value."""
+    if not scenario.duration_s > 0:
+        raise ScenarioError(f"duration_s must be positive, got {scenario.duration_s}")
+    if not scenario.plant_config.time_step > 0:
+        raise ScenarioError("plant_config.time_step must be positive (the plant is discrete)")
+    friction = scenario.friction
+    _check_schedule(friction.times_s, friction.values, "friction")
+    if min(friction.values) < 0:
+        raise ScenarioError(f"friction must be non-negative, got {friction.values}")
+    for push in scenario.pushes:
+        if len(push.force_N) != 3:
+            raise ScenarioError(f"push force_N must have 3 components, got {push.force_N}")
+        if push.duration_s <= 0:
+            raise ScenarioError(f"push duration_s must be positive, got {push.duration_s}")
+    for fault in scenario.motor_faults:
+        if fault.joint not in robot.JOINT_NAMES:
+            raise ScenarioError(
+                f"unknown joint {fault.joint!r}; valid joints: {', '.join(robot.JOINT_NAMES)}"
+            )
+        kind = robot.joint_type(fault.joint)
+        lower, upper = robot.POSITION_LOWER_LIMITS[kind], robot.POSITION_UPPER_LIMITS[kind]
+        if fault.angle_rad is not None and not lower <= fault.angle_rad <= upper:
+            raise ScenarioError(
+                f"blocked angle {fault.angle_rad} of {fault.joint} is outside [{lower}, {upper}]"
+            )
+        if fault.end_s <= fault.start_s:
+            raise ScenarioError(f"motor fault of {fault.joint}: end_s must be after start_s")
+    for amputation in scenario.amputations:
+        if amputation.leg not in robot.LEG_NAMES:
+            raise ScenarioError(
+                f"unknown leg {amputation.leg!r}; valid legs: {', '.join(robot.LEG_NAMES)}"
+            )
+    command = scenario.command
+    _check_schedule(command.times_s, command.values, "command")
+    if command.random_interval_s < 0 or command.random_low > command.random_high:
+        raise ScenarioError("command: need random_interval_s >= 0 and random_low <= random_high")
+
+
+def _check_schedule(times_s: list[float], values: list[float], what: str) -> None:
+    if not times_s or len(times_s) != len(values):
+        raise ScenarioError(f"{what}: times_s and values must be non-empty and equally long")
+    if any(later < earlier for earlier, later in zip(times_s, times_s[1:], strict=False)):
+        raise ScenarioError(f"{what}: times_s must be non-decreasing, got {times_s}")

@@ -1,0 +1,62 @@
+# Named scenarios for `python -m drake_metaloco.simulate --scenario NAME`.
+# Each entry is a drake_metaloco.scenario.Scenario; omitted fields take its defaults
+# (10 s, SAP at 4 ms, friction 0.8, command 0.5 m/s).
+
+default:
+  description: "Flat ground, friction 0.8, commanded forward velocity 0.5 m/s."
+
+slippery:
+  description: "Slippery ground, friction 0.2."
+  friction: {times_s: [0.0], values: [0.2]}
+
+friction_0.4:
+  description: "Ground friction 0.4 (friction studies)."
+  friction: {times_s: [0.0], values: [0.4]}
+
+friction_0.6:
+  description: "Ground friction 0.6 (friction studies)."
+  friction: {times_s: [0.0], values: [0.6]}
+
+lateral_force:
+  description: "A constant 3 N lateral 'wind' on the base, to the left, all episode."
+  pushes:
+    - {start_s: 0.0, duration_s: .inf, force_N: [0.0, 3.0, 0.0]}
+
+push:
+  description: "Four lateral 10 N pushes of 0.2 s on the base, alternating sides."
+  pushes:
+    - {start_s: 2.0, duration_s: 0.2, force_N: [0.0, 10.0, 0.0]}
+    - {start_s: 4.0, duration_s: 0.2, force_N: [0.0, -10.0, 0.0]}
+    - {start_s: 6.0, duration_s: 0.2, force_N: [0.0, 10.0, 0.0]}
+    - {start_s: 8.0, duration_s: 0.2, force_N: [0.0, -10.0, 0.0]}
+
+damaged_motor:
+  description: "Front-right hip-pitch motor blocked at 0.5 rad from the start."
+  motor_faults:
+    - {joint: front_right_hip_pitch, angle_rad: 0.5, start_s: 0.0}
+
+amputation:
+  description: "Front-right lower leg missing from the start: walking on three legs."
+  amputations:
+    - {leg: front_right, start_s: 0.0}
+
+decreasing_friction:
+  description: "Friction decreasing linearly from 0.8 to 0.1 over 10 s."
+  friction: {times_s: [0.0, 10.0], values: [0.8, 0.1]}
+
+varying_velocity:
+  description: "Commanded forward velocity going linearly from 0.5 to -0.2 m/s over 10 s."
+  command: {times_s: [0.0, 10.0], values: [0.5, -0.2]}
+
+random_velocity:
+  description: "A new commanded forward velocity in [-0.2, 0.5] m/s every 2 s."
+  command: {random_interval_s: 2.0, random_low: -0.2, random_high: 0.5}
+
+sequence:
+  description: "20 s: default, blocked front-right hip, slippery, lateral force; changes every 5 s."
+  duration_s: 20.0
+  motor_faults:
+    - {joint: front_right_hip_pitch, angle_rad: 0.5, start_s: 5.0, end_s: 10.0}
+  friction: {times_s: [0.0, 10.0, 10.0, 15.0, 15.0], values: [0.8, 0.8, 0.2, 0.2, 0.8]}
+  pushes:
+    - {start_s: 15.0, duration_s: 5.0, force_N: [0.0, 3.0, 0.0]}

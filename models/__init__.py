@@ -1,0 +1,1 @@
+"""SpotMicro model files, installed as `drake_metaloco.models` (see README.md)."""

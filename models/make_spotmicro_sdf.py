@@ -1,0 +1,160 @@
+"""Writes `spotmicro.sdf` from the numbers in `drake_metaloco.robot`.
+
+    python -m drake_metaloco.models.make_spotmicro_sdf
+
+The SDF is generated so that masses, lengths and limits have one source; a test
+checks that the shipped file matches this generator.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from drake_metaloco import robot
+
+_HIP_X = robot.HIP_SPACING_LENGTH / 2
+_HIP_Y = robot.HIP_SPACING_WIDTH / 2
+_FRICTION = 0.8  # replaced at run time by the scenario's friction schedule
+
+
+def _box_inertia(mass: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    return (
+        mass / 12 * (y * y + z * z),
+        mass / 12 * (x * x + z * z),
+        mass / 12 * (x * x + y * y),
+    )
+
+
+def _inertial(mass: float, size: tuple[float, float, float], center: tuple[float, float, float]) -> str:
+    ixx, iyy, izz = _box_inertia(mass, *size)
+    return f"""      <inertial>
+        <pose>{_vec(center)} 0 0 0</pose>
+        <mass>{mass}</mass>
+        <inertia>
+          <ixx>{ixx:.4e}</ixx><iyy>{iyy:.4e}</iyy><izz>{izz:.4e}</izz>
+          <ixy>0</ixy><ixz>0</ixz><iyz>0</iyz>
+        </inertia>
+      </inertial>"""
+
+
+def _vec(values: tuple[float, ...]) -> str:
+    return " ".join(f"{v:.6g}" for v in values)
+
+
+def _box_visual(name: str, size: tuple[float, ...], center: tuple[float, ...], rgba: str) -> str:
+    return f"""      <visual name="{name}">
+        <pose>{_vec(center)} 0 0 0</pose>
+        <geometry><box><size>{_vec(size)}</size></box></geometry>
+        <material><diffuse>{rgba}</diffuse></material>
+      </visual>"""
+
+
+def _proximity() -> str:
+    return f"""        <drake:proximity_properties>
+          <drake:mu_dynamic>{_FRICTION}</drake:mu_dynamic>
+          <drake:mu_static>{_FRICTION}</drake:mu_static>
+        </drake:proximity_properties>"""
+
+
+def _joint(name: str, parent: str, child: str, axis: str, joint_type: str) -> str:
+    lower = robot.POSITION_LOWER_LIMITS[joint_type]
+    upper = robot.POSITION_UPPER_LIMITS[joint_type]
+    return f"""    <joint name="{name}" type="revolute">
+      <parent>{parent}</parent>
+      <child>{child}</child>
+      <axis>
+        <xyz>{axis}</xyz>
+        <limit>
+          <lower>{lower}</lower>
+          <upper>{upper}</upper>
+          <effort>{robot.EFFORT_LIMIT}</effort>
+          <velocity>{robot.VELOCITY_LIMIT}</velocity>
+        </limit>
+      </axis>
+      <drake:rotor_inertia>{robot.ROTOR_INERTIA}</drake:rotor_inertia>
+      <drake:gear_ratio>{robot.GEAR_RATIO}</drake:gear_ratio>
+    </joint>"""
+
+
+def _leg(leg: str) -> str:
+    sign_x = 1.0 if leg.startswith("front") else -1.0
+    sign_y = 1.0 if leg.endswith("left") else -1.0
+    hip = (sign_x * _HIP_X, sign_y * _HIP_Y, 0.0)
+    pitch_axis = (hip[0], sign_y * (_HIP_Y + robot.HIP_OFFSET), 0.0)
+    knee = (pitch_axis[0], pitch_axis[1], -robot.UPPER_LEG_LENGTH)
+    shoulder_size = (0.04, robot.HIP_OFFSET, 0.04)
+    shoulder_center = (0.0, sign_y * robot.HIP_OFFSET / 2, 0.0)
+    upper_size = (0.024, 0.02, robot.UPPER_LEG_LENGTH)
+    upper_center = (0.0, 0.0, -robot.UPPER_LEG_LENGTH / 2)
+    lower_size = (0.016, 0.016, robot.LOWER_LEG_LENGTH)
+    lower_center = (0.0, 0.0, -robot.LOWER_LEG_LENGTH / 2)
+    foot = (0.0, 0.0, -robot.LOWER_LEG_LENGTH)
+    return f"""
+    <link name="{leg}_shoulder">
+      <pose>{_vec(hip)} 0 0 0</pose>
+{_inertial(robot.SHOULDER_MASS, shoulder_size, shoulder_center)}
+{_box_visual("shoulder", shoulder_size, shoulder_center, "0.15 0.15 0.15 1")}
+    </link>
+{_joint(f"{leg}_hip_roll", "base", f"{leg}_shoulder", "1 0 0", "hip_roll")}
+    <link name="{leg}_upper_leg">
+      <pose>{_vec(pitch_axis)} 0 0 0</pose>
+{_inertial(robot.UPPER_LEG_MASS, upper_size, upper_center)}
+{_box_visual("upper_leg", upper_size, upper_center, "0.95 0.75 0.1 1")}
+    </link>
+{_joint(f"{leg}_hip_pitch", f"{leg}_shoulder", f"{leg}_upper_leg", "0 1 0", "hip_pitch")}
+    <link name="{leg}_lower_leg">
+      <pose>{_vec(knee)} 0 0 0</pose>
+{_inertial(robot.LOWER_LEG_MASS, lower_size, lower_center)}
+{_box_visual("lower_leg", lower_size, lower_center, "0.2 0.2 0.2 1")}
+      <visual name="foot">
+        <pose>{_vec(foot)} 0 0 0</pose>
+        <geometry><sphere><radius>{robot.FOOT_RADIUS}</radius></sphere></geometry>
+        <material><diffuse>0.1 0.1 0.1 1</diffuse></material>
+      </visual>
+      <collision name="foot">
+        <pose>{_vec(foot)} 0 0 0</pose>
+        <geometry><sphere><radius>{robot.FOOT_RADIUS}</radius></sphere></geometry>
+{_proximity()}
+      </collision>
+    </link>
+{_joint(f"{leg}_knee", f"{leg}_upper_leg", f"{leg}_lower_leg", "0 1 0", "knee")}"""
+
+
+def spotmicro_sdf() -> str:
+    """The SDF text of the SpotMicro model."""
+    body = (robot.BODY_LENGTH, robot.BODY_WIDTH, robot.BODY_HEIGHT)
+    legs = "".join(_leg(leg) for leg in robot.LEG_NAMES)
+    return f"""<?xml version="1.0"?>
+<!-- Generated by `python -m drake_metaloco.models.make_spotmicro_sdf`; do not edit.
+     Sources of every number: models/README.md. -->
+<sdf version="1.9" xmlns:drake="http://drake.mit.edu">
+  <model name="{robot.MODEL_INSTANCE_NAME}">
+    <link name="{robot.BASE_BODY_NAME}">
+{_inertial(robot.BASE_MASS, body, (0.0, 0.0, 0.0))}
+{_box_visual("body", body, (0.0, 0.0, 0.0), "0.95 0.75 0.1 1")}
+{_box_visual("head", (0.03, robot.BODY_WIDTH * 0.8, robot.BODY_HEIGHT * 0.8),
+             (robot.BODY_LENGTH / 2 + 0.015, 0.0, 0.0), "0.15 0.15 0.15 1")}
+      <collision name="body">
+        <geometry><box><size>{_vec(body)}</size></box></geometry>
+{_proximity()}
+      </collision>
+    </link>{legs}
+  </model>
+</sdf>
+"""
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument(
+        "--output", type=Path, default=Path(__file__).with_name("spotmicro.sdf"),
+        help="where to write the SDF",
+    )
+    args = parser.parse_args()
+    args.output.write_text(spotmicro_sdf())
+    print(f"wrote {args.output}")
+
+
+if __name__ == "__main__":
+    main()
