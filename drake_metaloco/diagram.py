@@ -1,9 +1,9 @@
 """One factory that turns a scenario and a controller into a named diagram.
 
-    command ──► controller ──► joint PD (250 Hz) ──► plant ──► observation ──┐
-                    ▲                                  ▲                    │
-                    └────────────── observation ───────┼────────────────────┘
-                                     pushes, friction, motor faults, amputation
+command ──► controller ──► joint PD (250 Hz) ──► plant ──► observation ──┐
+                ▲                                  ▲                    │
+                └────────────── observation ───────┼────────────────────┘
+                                 pushes, friction, motor faults, amputation
 """
 
 from __future__ import annotations

@@ -13,7 +13,6 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context
 
 from drake_metaloco import robot
 from drake_metaloco.controllers.base import CONTROL_PERIOD_S
@@ -61,8 +60,9 @@ class EpisodeRunner:
         self._simulator = Simulator(systems.diagram)
         self._default_context = systems.diagram.CreateDefaultContext()
         base = systems.plant.GetBodyByName("base")
-        self._base_position = slice(base.floating_positions_start() + 4,
-                                    base.floating_positions_start() + 7)
+        self._base_position = slice(
+            base.floating_positions_start() + 4, base.floating_positions_start() + 7
+        )
 
     @property
     def simulator(self) -> Simulator:
@@ -73,11 +73,12 @@ class EpisodeRunner:
         *,
         duration_s: float,
         seed: int = 0,
+        stop_on_fall: bool = True,
         record: bool = False,
         step_callback=None,
     ) -> EpisodeLog:
         """Simulates from the nominal stance for `duration_s`, or until a fall, where the
-        authors' code ends an episode too.
+        authors' code ends an episode too (unless `stop_on_fall` is False).
 
         `step_callback(step, root_context)` is called at every control boundary, after
         the context perturbations (e.g. to collect controller diagnostics).
@@ -86,12 +87,13 @@ class EpisodeRunner:
         context = self._simulator.get_mutable_context()
         context.SetTimeStateAndParametersFrom(self._default_context)
         systems.SetSeed(context, seed)
-        for perturbation in systems.context_perturbations:
-            if hasattr(perturbation, "ShowInMeshcat"):
-                perturbation.ShowInMeshcat()
         if record and systems.visualizer is not None:
             systems.visualizer.DeleteRecording()
             systems.visualizer.StartRecording(False)
+        # Visible from t = 0 in the recording, until an amputation hides a part.
+        for perturbation in systems.context_perturbations:
+            if hasattr(perturbation, "ShowInMeshcat"):
+                perturbation.ShowInMeshcat()
         self._simulator.Initialize()
 
         num_steps = int(round(duration_s / CONTROL_PERIOD_S))
@@ -104,6 +106,7 @@ class EpisodeRunner:
         command_context = systems.command.GetMyContextFromRoot(context)
 
         times, observations, actions, commands, positions = [], [], [], [], []
+
         def log_boundary() -> bool:
             observation = observation_port.Eval(observation_context).copy()
             times.append(context.get_time())
@@ -117,9 +120,10 @@ class EpisodeRunner:
             systems.ApplyContextPerturbations(context)
             if step_callback is not None:
                 step_callback(step, context)
-            if log_boundary():
+            if log_boundary() and fell_at_s is None:
                 fell_at_s = context.get_time()
-                break
+                if stop_on_fall:
+                    break
             if step == num_steps:
                 break
             commands.append(command_port.Eval(command_context)[0])

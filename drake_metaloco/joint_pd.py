@@ -59,4 +59,3 @@ class JointPdController(LeafSystem):
         torque = self._kp * (q_desired - q) - self._kd * v
         np.clip(torque, -self._torque_limit, self._torque_limit, out=torque)
         discrete_state.set_value(self._torque_index, torque)
-

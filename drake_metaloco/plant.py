@@ -79,7 +79,9 @@ def _set_model_friction(plant: MultibodyPlant, scene_graph: SceneGraph, mu: floa
 
 
 def _check_actuator_order(plant: MultibodyPlant) -> None:
-    names = tuple(plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices())
+    names = tuple(
+        plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices()
+    )
     if names != robot.JOINT_NAMES:
         raise RuntimeError(f"actuator order {names} differs from robot.JOINT_NAMES")
 

@@ -52,8 +52,12 @@ def run(
     duration_s: float | None = None,
     seed: int = 0,
     replay_path: Path | None = None,
+    stop_on_fall: bool = True,
 ) -> dict:
-    """Runs one episode and returns its metrics; writes the replay if `replay_path`."""
+    """Runs one episode and returns its metrics; writes the replay if `replay_path`.
+
+    The episode ends at a fall (|roll| or |pitch| > π/4) unless `stop_on_fall` is False.
+    """
     if duration_s is not None and not duration_s > 0:
         raise ScenarioError(f"--duration must be positive, got {duration_s}")
     controller_system = make_controller(controller)
@@ -67,6 +71,7 @@ def run(
     log = runner.run(
         duration_s=duration_s if duration_s is not None else scenario.duration_s,
         seed=seed,
+        stop_on_fall=stop_on_fall,
         record=replay_path is not None,
     )
     metrics = {"scenario": scenario_name, "controller": controller, "seed": seed}
@@ -105,7 +110,9 @@ def _summary(metrics: dict) -> str:
         f"  wall time {metrics['wall_time_s']:.2f} s ({metrics['realtime_factor']:.1f}× real time)",
     ]
     if "velocity_rmse_mps" in metrics:
-        lines.append(f"  forward-velocity RMSE to the command {metrics['velocity_rmse_mps']:.3f} m/s")
+        lines.append(
+            f"  forward-velocity RMSE to the command {metrics['velocity_rmse_mps']:.3f} m/s"
+        )
     if "mpc_step_ms_median" in metrics:
         lines.append(f"  MPC step median {metrics['mpc_step_ms_median']:.1f} ms")
     if "replay" in metrics:
@@ -121,7 +128,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario-file", type=Path, help="YAML file of named scenarios")
     parser.add_argument("--scenario-text", help="YAML that overrides the scenario's fields")
     parser.add_argument(
-        "--controller", default=DEFAULT_CONTROLLER,
+        "--controller",
+        default=DEFAULT_CONTROLLER,
         help=f"stand, random, or expert:NAME|PATH (default {DEFAULT_CONTROLLER})",
     )
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
@@ -129,6 +137,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--output", type=Path, help="replay HTML path (default outputs/…)")
     parser.add_argument("--no-replay", action="store_true", help="do not record a replay")
     parser.add_argument("--metrics-json", type=Path, help="write the metrics here")
+    parser.add_argument(
+        "--continue-after-fall",
+        action="store_true",
+        help="simulate the whole duration even after a fall (default: end at the fall)",
+    )
     parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
     return parser
 
@@ -153,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
             duration_s=args.duration,
             seed=args.seed,
             replay_path=replay,
+            stop_on_fall=not args.continue_after_fall,
         )
     except (ScenarioError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)

@@ -26,7 +26,9 @@ def _box_inertia(mass: float, x: float, y: float, z: float) -> tuple[float, floa
     )
 
 
-def _inertial(mass: float, size: tuple[float, float, float], center: tuple[float, float, float]) -> str:
+def _inertial(
+    mass: float, size: tuple[float, float, float], center: tuple[float, float, float]
+) -> str:
     ixx, iyy, izz = _box_inertia(mass, *size)
     return f"""      <inertial>
         <pose>{_vec(center)} 0 0 0</pose>
@@ -133,8 +135,14 @@ def spotmicro_sdf() -> str:
     <link name="{robot.BASE_BODY_NAME}">
 {_inertial(robot.BASE_MASS, body, (0.0, 0.0, 0.0))}
 {_box_visual("body", body, (0.0, 0.0, 0.0), "0.95 0.75 0.1 1")}
-{_box_visual("head", (0.03, robot.BODY_WIDTH * 0.8, robot.BODY_HEIGHT * 0.8),
-             (robot.BODY_LENGTH / 2 + 0.015, 0.0, 0.0), "0.15 0.15 0.15 1")}
+{
+        _box_visual(
+            "head",
+            (0.03, robot.BODY_WIDTH * 0.8, robot.BODY_HEIGHT * 0.8),
+            (robot.BODY_LENGTH / 2 + 0.015, 0.0, 0.0),
+            "0.15 0.15 0.15 1",
+        )
+    }
       <collision name="body">
         <geometry><box><size>{_vec(body)}</size></box></geometry>
 {_proximity()}
@@ -148,7 +156,9 @@ def spotmicro_sdf() -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument(
-        "--output", type=Path, default=Path(__file__).with_name("spotmicro.sdf"),
+        "--output",
+        type=Path,
+        default=Path(__file__).with_name("spotmicro.sdf"),
         help="where to write the SDF",
     )
     args = parser.parse_args()

@@ -72,8 +72,13 @@ def test_push_schedule_adds_overlapping_forces_in_time():
         [ForceInterval(1.0, 0.2, (0.0, 10.0, 0.0)), ForceInterval(1.1, 1.0, (1.0, 0.0, 0.0))],
     )
     context = pushes.CreateDefaultContext()
-    for time, expected in [(0.5, [0, 0, 0]), (1.05, [0, 10, 0]), (1.15, [1, 10, 0]),
-                           (1.5, [1, 0, 0]), (2.2, [0, 0, 0])]:
+    for time, expected in [
+        (0.5, [0, 0, 0]),
+        (1.05, [0, 10, 0]),
+        (1.15, [1, 10, 0]),
+        (1.5, [1, 0, 0]),
+        (2.2, [0, 0, 0]),
+    ]:
         context.SetTime(time)
         (applied,) = pushes.get_output_port().Eval(context)
         assert applied.body_index == BodyIndex(1)
@@ -151,7 +156,8 @@ def test_plant_gives_every_geometry_the_ground_friction():
     from pydrake.geometry import Role
 
     frictions = {
-        inspector.GetProximityProperties(g).GetProperty("material", "coulomb_friction")
+        inspector.GetProximityProperties(g)
+        .GetProperty("material", "coulomb_friction")
         .dynamic_friction()
         for g in inspector.GetAllGeometryIds(Role.kProximity)
     }

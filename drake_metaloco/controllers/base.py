@@ -38,7 +38,9 @@ class JointTargetController(LeafSystem):
         self._seed_index = self.DeclareNumericParameter(BasicVector([0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateAction)
         self.DeclareVectorOutputPort(
-            "desired_joint_positions", robot.NUM_JOINTS, self.CalcDesiredJointPositions,
+            "desired_joint_positions",
+            robot.NUM_JOINTS,
+            self.CalcDesiredJointPositions,
             prerequisites_of_calc={self.xd_ticket()},
         )
 

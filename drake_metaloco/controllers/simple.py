@@ -11,7 +11,9 @@ from drake_metaloco.controllers.base import CONTROL_PERIOD_S, JointTargetControl
 from drake_metaloco.learning.sampling import ConstrainedActionSampler
 
 
-def make_action_sampler(*, constrained: bool = True, device: str = "cpu") -> ConstrainedActionSampler:
+def make_action_sampler(
+    *, constrained: bool = True, device: str = "cpu"
+) -> ConstrainedActionSampler:
     """The sampler the MPC and the random controller share: the action box and servo limits."""
     return ConstrainedActionSampler(
         robot.action_lower_limits(),

@@ -43,7 +43,10 @@ class MotorFault(LeafSystem):
                 f"unknown joint {joint_name!r}; valid joints: {', '.join(robot.JOINT_NAMES)}"
             )
         joint_type = robot.joint_type(joint_name)
-        lower, upper = robot.POSITION_LOWER_LIMITS[joint_type], robot.POSITION_UPPER_LIMITS[joint_type]
+        lower, upper = (
+            robot.POSITION_LOWER_LIMITS[joint_type],
+            robot.POSITION_UPPER_LIMITS[joint_type],
+        )
         if angle_rad is not None and not lower <= angle_rad <= upper:
             raise ValueError(
                 f"blocked angle {angle_rad} rad of {joint_name} is outside its limits "

@@ -1,0 +1,161 @@
+"""The simulate command, run as a user runs it."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from drake_metaloco.scenario import scenario_names
+
+
+def simulate(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "drake_metaloco.simulate", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_help_and_list(tmp_path):
+    assert simulate("--help", cwd=tmp_path).returncode == 0
+    listed = simulate("--list", cwd=tmp_path)
+    assert listed.returncode == 0
+    assert [line.split()[0] for line in listed.stdout.splitlines()] == scenario_names()
+
+
+def test_every_scenario_runs_for_a_fraction_of_a_second(tmp_path):
+    # One process for all scenarios keeps this fast; each is a real CLI run.
+    code = (
+        "import sys\nfrom drake_metaloco.simulate import main\n"
+        "for name in sys.argv[1:]:\n"
+        "    rc = main(['--scenario', name, '--controller', 'random', '--duration', '0.2',"
+        " '--output', name + '.html', '--metrics-json', name + '.json'])\n"
+        "    assert rc == 0, name\n"
+    )
+    names = scenario_names()
+    result = subprocess.run(
+        [sys.executable, "-c", code, *names],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr
+    for name in names:
+        metrics = json.loads((tmp_path / f"{name}.json").read_text())
+        assert metrics["scenario"] == name and metrics["duration_s"] == pytest.approx(0.2)
+        html = (tmp_path / f"{name}.html").read_text()
+        assert html.startswith("<") and "meshcat" in html.lower()
+
+
+def test_metrics_json_has_the_documented_keys(tmp_path):
+    result = simulate(
+        "--scenario",
+        "default",
+        "--controller",
+        "stand",
+        "--duration",
+        "0.5",
+        "--no-replay",
+        "--metrics-json",
+        "m.json",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((tmp_path / "m.json").read_text())
+    for key in [
+        "scenario",
+        "controller",
+        "seed",
+        "duration_s",
+        "distance_m",
+        "lateral_drift_m",
+        "fell",
+        "fell_at_s",
+        "mean_forward_velocity_mps",
+        "max_abs_roll_rad",
+        "max_abs_pitch_rad",
+        "desired_joint_jerk_rms",
+        "wall_time_s",
+        "realtime_factor",
+    ]:
+        assert key in metrics
+    assert metrics["fell"] is False and metrics["fell_at_s"] is None
+    assert "distance" in result.stdout
+
+
+def test_default_replay_path_is_printed_and_written(tmp_path):
+    result = simulate("--controller", "stand", "--duration", "0.1", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    (replay,) = (tmp_path / "outputs").glob("*.html")
+    assert str(replay.relative_to(tmp_path)) in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--scenario", "moon"], "valid scenarios: default, slippery"),
+        (["--controller", "dance"], "valid controllers: stand, random"),
+        (["--scenario-text", "friction: {values: [-0.1]}"], "friction must be non-negative"),
+        (["--scenario-text", "motor_faults: [{joint: tail}]"], "valid joints: front_left_hip"),
+        (["--scenario-text", "amputations: [{leg: middle}]"], "valid legs: front_left"),
+        (["--scenario-text", "friction: [0.3"], "invalid scenario"),
+        (["--scenario-text", "frictoin: {values: [0.3]}"], "unknown to the schema"),
+        (["--duration", "-1"], "must be positive"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_no_replay(tmp_path, args, message):
+    result = simulate(*args, "--output", "replay.html", cwd=tmp_path)
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not list(tmp_path.rglob("*.html"))
+
+
+def test_malformed_scenario_file_exits_2(tmp_path):
+    (tmp_path / "bad.yaml").write_text("default: {friction: [\n")
+    result = simulate("--scenario-file", "bad.yaml", cwd=tmp_path)
+    assert result.returncode == 2 and "malformed YAML" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_scenario_file_of_ones_own(tmp_path):
+    (tmp_path / "mine.yaml").write_text("icy:\n  description: Ice.\n  friction: {values: [0.05]}\n")
+    listed = simulate("--scenario-file", "mine.yaml", "--list", cwd=tmp_path)
+    assert listed.stdout.split()[0] == "icy"
+    result = simulate(
+        "--scenario-file",
+        "mine.yaml",
+        "--scenario",
+        "icy",
+        "--duration",
+        "0.1",
+        "--controller",
+        "stand",
+        "--no-replay",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+
+
+def test_two_runs_with_one_seed_give_the_same_metrics(tmp_path):
+    from drake_metaloco.scenario import load_scenario
+    from drake_metaloco.simulate import run
+
+    def metrics(seed):
+        values = run(
+            scenario=load_scenario("random_velocity"),
+            scenario_name="random_velocity",
+            controller="random",
+            duration_s=1.0,
+            seed=seed,
+        )
+        return {k: v for k, v in values.items() if k not in ("wall_time_s", "realtime_factor")}
+
+    assert metrics(5) == metrics(5)
+    assert metrics(5) != metrics(6)

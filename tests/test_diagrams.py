@@ -1,0 +1,23 @@
+"""Every scenario's diagram renders, and the shipped SVGs are up to date."""
+
+from pathlib import Path
+
+import pytest
+
+from drake_metaloco.render_diagrams import render_scenario_svg
+from drake_metaloco.scenario import scenario_names
+
+DIAGRAMS = Path(__file__).parents[1] / "diagrams"
+
+
+def test_every_scenario_has_a_rendered_diagram():
+    assert sorted(p.stem for p in DIAGRAMS.glob("*.svg")) == sorted(scenario_names())
+
+
+@pytest.mark.parametrize("name", ["default", "sequence"])
+def test_diagram_shows_the_scenarios_blocks(name):
+    svg = render_scenario_svg(name).decode()
+    for block in ["plant", "joint_pd", "observation", "controller", "velocity_command"]:
+        assert f"name={block}" in svg
+    if name == "sequence":
+        assert "name=push" in svg and "motor_fault_front_right_hip_pitch" in svg
