@@ -132,6 +132,8 @@ class EpisodeRunner:
             actions.append(action_port.Eval(controller_context).copy())
         wall_time_s = time.perf_counter() - start
 
+        diagnostics = getattr(systems.controller, "Diagnostics", None)
+        extras = diagnostics(controller_context) if diagnostics is not None else {}
         if record and systems.visualizer is not None:
             systems.visualizer.StopRecording()
             systems.visualizer.PublishRecording()
@@ -143,6 +145,7 @@ class EpisodeRunner:
             base_positions=np.asarray(positions),
             fell_at_s=fell_at_s,
             wall_time_s=wall_time_s,
+            extras=extras,
         )
 
 
@@ -169,6 +172,7 @@ def episode_metrics(log: EpisodeLog) -> dict:
         "wall_time_s": log.wall_time_s,
         "realtime_factor": log.duration_s / max(log.wall_time_s, 1e-9),
     }
+    metrics |= {key: value for key, value in log.extras.items() if np.isscalar(value)}
     if len(log.commands) and np.ptp(log.commands) > 0:
         error = forward_velocity[1:] - log.commands
         metrics["velocity_rmse_mps"] = float(np.sqrt(np.mean(error**2)))

@@ -76,7 +76,6 @@ def run(
     )
     metrics = {"scenario": scenario_name, "controller": controller, "seed": seed}
     metrics |= episode_metrics(log)
-    metrics |= getattr(controller_system, "episode_metrics", lambda log: {})(log)
     if replay_path is not None:
         _write_atomically(Path(replay_path), meshcat.StaticHtml())
         metrics["replay"] = str(replay_path)

@@ -7,6 +7,7 @@ import pytest
 from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_metaloco import robot
@@ -124,14 +125,14 @@ def test_stand_controller_outputs_the_nominal_pose():
 @pytest.mark.parametrize("name", ["random", "random_unconstrained"])
 def test_random_controller_stays_in_the_action_box(name):
     controller = make_controller(name)
-    context = controller.CreateDefaultContext()
+    simulator = Simulator(controller)
+    context = simulator.get_mutable_context()
     controller.GetInputPort("observation").FixValue(context, np.zeros(34))
     controller.GetInputPort("commanded_forward_velocity").FixValue(context, [0.5])
     controller.SetSeed(context, 7)
     actions = []
     for step in range(60):
-        context.SetTime(step * 0.02)
-        tick(controller, context)
+        simulator.AdvanceTo(step * 0.02 + 0.01)  # just after the update at step·0.02
         actions.append(controller.GetOutputPort("desired_joint_positions").Eval(context).copy())
     actions = np.array(actions)
     assert np.all(actions >= robot.action_lower_limits() - 1e-6)

@@ -31,4 +31,29 @@ def make_controller(spec: str, *, device: str = "cpu") -> System:
         return RandomController(constrained=True)
     if spec == "random_unconstrained":
         return RandomController(constrained=False)
+    if spec.startswith("expert:"):
+        return _make_expert(spec.removeprefix("expert:"), device=device)
     raise ControllerError(f"unknown controller {spec!r}; valid controllers: {controller_choices()}")
+
+
+def _make_expert(name_or_path: str, *, device: str) -> System:
+    from drake_metaloco.controllers.mpc import (
+        MpcController,
+        load_expert,
+        resolve_expert,
+        shipped_experts,
+    )
+
+    try:
+        directory = resolve_expert(name_or_path)
+    except FileNotFoundError:
+        shipped = ", ".join(shipped_experts()) or "none shipped"
+        raise ControllerError(
+            f"no expert {name_or_path!r}: not a shipped expert ({shipped}) nor a directory "
+            "holding model.pt"
+        ) from None
+    try:
+        model, config = load_expert(directory, device=device)
+    except ValueError as error:
+        raise ControllerError(f"cannot load expert {name_or_path!r}: {error}") from None
+    return MpcController(model, config, device=device)

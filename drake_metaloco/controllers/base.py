@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
 from drake_metaloco import robot
 from drake_metaloco.observation import OBSERVATION_SIZE
@@ -16,8 +16,10 @@ class JointTargetController(LeafSystem):
     """Base of the 50 Hz controllers that send desired joint positions to the PD.
 
     The discrete state holds the last three actions, oldest first; the output is the
-    newest. Subclasses implement `NextAction`; the update runs at t = 0, 0.02, … so
-    the first action is chosen from the first observation.
+    newest. Subclasses implement `NextAction`, which may also write state of their own
+    (e.g. a planner's warm start) into the mutable `state`. The update is a periodic
+    *unrestricted* update at t = 0, 0.02, …: it runs before the PD's discrete update at
+    the same tick, so the PD servos to the new target at once.
 
     .. pydrake_system::
 
@@ -36,7 +38,7 @@ class JointTargetController(LeafSystem):
         nominal = robot.nominal_joint_positions()
         self._history_index = self.DeclareDiscreteState(np.tile(nominal, HISTORY_LENGTH))
         self._seed_index = self.DeclareNumericParameter(BasicVector([0.0]))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateAction)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._UpdateAction)
         self.DeclareVectorOutputPort(
             "desired_joint_positions",
             robot.NUM_JOINTS,
@@ -58,14 +60,14 @@ class JointTargetController(LeafSystem):
     def step_index(self, context: Context) -> int:
         return int(round(context.get_time() / CONTROL_PERIOD_S))
 
-    def NextAction(self, context: Context, history: np.ndarray) -> np.ndarray:
+    def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
         raise NotImplementedError
 
-    def _UpdateAction(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _UpdateAction(self, context: Context, state: State) -> None:
         history = self.action_history(context)
-        action = np.asarray(self.NextAction(context, history), dtype=float)
+        action = np.asarray(self.NextAction(context, history, state), dtype=float)
         updated = np.concatenate([history[1:].ravel(), action])
-        discrete_state.set_value(self._history_index, updated)
+        state.get_mutable_discrete_state(self._history_index).set_value(updated)
 
     def CalcDesiredJointPositions(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self.action_history(context)[-1])

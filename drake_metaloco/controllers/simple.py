@@ -4,33 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from pydrake.systems.framework import Context
+from pydrake.systems.framework import Context, State
 
 from drake_metaloco import robot
 from drake_metaloco.controllers.base import CONTROL_PERIOD_S, JointTargetController
-from drake_metaloco.learning.sampling import ConstrainedActionSampler
-
-
-def make_action_sampler(
-    *, constrained: bool = True, device: str = "cpu"
-) -> ConstrainedActionSampler:
-    """The sampler the MPC and the random controller share: the action box and servo limits."""
-    return ConstrainedActionSampler(
-        robot.action_lower_limits(),
-        robot.action_upper_limits(),
-        dt=CONTROL_PERIOD_S,
-        max_velocity=robot.VELOCITY_LIMIT,
-        max_acceleration=80.0,
-        max_jerk=8000.0,
-        constrained=constrained,
-        device=device,
-    )
+from drake_metaloco.learning.agent import MpcConfig, make_action_sampler
 
 
 class StandController(JointTargetController):
     """Holds the nominal standing pose."""
 
-    def NextAction(self, context: Context, history: np.ndarray) -> np.ndarray:
+    def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
         return robot.nominal_joint_positions()
 
 
@@ -43,10 +27,13 @@ class RandomController(JointTargetController):
 
     def __init__(self, *, constrained: bool = True) -> None:
         super().__init__()
-        self._sampler = make_action_sampler(constrained=constrained)
-        self._generator = torch.Generator()
+        config = MpcConfig(constrained=constrained, control_period_s=CONTROL_PERIOD_S)
+        self._sampler = make_action_sampler(
+            robot.action_lower_limits(), robot.action_upper_limits(), config
+        )
+        self._generator = torch.Generator()  # scratch: reseeded from the context every step
 
-    def NextAction(self, context: Context, history: np.ndarray) -> np.ndarray:
+    def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
         self._generator.manual_seed(self.seed(context) * 1_000_003 + self.step_index(context))
         sequences = self._sampler.sample(
             torch.tensor(history, dtype=torch.float32), 1, 1, generator=self._generator

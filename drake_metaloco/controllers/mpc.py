@@ -1,0 +1,146 @@
+"""The learned-model MPC as a 50 Hz LeafSystem, with torch inside."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, State
+
+from drake_metaloco import robot
+from drake_metaloco.controllers.base import JointTargetController
+from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
+from drake_metaloco.learning.forward_model import ForwardModel
+
+EXPERT_MODEL_FILE = "model.pt"
+EXPERT_CONFIG_FILE = "expert.json"
+
+
+class MpcController(JointTargetController):
+    """Chooses each action by planning through a learned forward model (Algorithm 2).
+
+    The planner's warm start and the controller's step times are abstract state in the
+    Context; the planner's random draws are reseeded from (seed, step) at every step, so
+    an episode depends only on its context.
+
+    .. pydrake_system::
+
+        name: MpcController
+        input_ports:
+        - observation
+        - commanded_forward_velocity
+        output_ports:
+        - desired_joint_positions
+
+    Args:
+        model: the forward model (its weights may change between episodes, e.g. while
+            training; the planner always uses the current ones).
+        config: planner, options and reward.
+        device: where the planner runs ("cpu" or "cuda").
+    """
+
+    def __init__(
+        self, model: ForwardModel, config: MpcConfig, *, device: str | torch.device = "cpu"
+    ) -> None:
+        super().__init__()
+        if model.config.state_dim != 34 or model.config.action_dim != robot.NUM_JOINTS:
+            raise ValueError(
+                f"the model maps {model.config.state_dim} states and "
+                f"{model.config.action_dim} actions; the SpotMicro needs 34 and 12"
+            )
+        self._model = model.to(device).eval()
+        self._config = config
+        self._device = torch.device(device)
+        self._planner = make_mpc_planner(
+            self._model,
+            config,
+            robot.action_lower_limits(),
+            robot.action_upper_limits(),
+            device=self._device,
+        )
+        self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make(None))
+        self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
+
+    @property
+    def model(self) -> ForwardModel:
+        return self._model
+
+    @property
+    def config(self) -> MpcConfig:
+        return self._config
+
+    @property
+    def model_evaluations_per_step(self) -> int:
+        return self._planner.model_evaluations_per_step
+
+    def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
+        start = time.perf_counter()
+        observation = torch.as_tensor(
+            self._observation_port.Eval(context), dtype=torch.float32, device=self._device
+        )
+        command = float(self._command_port.Eval(context)[0])
+        self._planner.generator.manual_seed(
+            self.seed(context) * 1_000_003 + self.step_index(context)
+        )
+        self._planner.warm_start = context.get_abstract_state(self._warm_start_index).get_value()
+        action = self._planner.plan(
+            observation, torch.as_tensor(history, dtype=torch.float32), command
+        )
+        action = action.cpu().double().numpy()
+        state.get_mutable_abstract_state(self._warm_start_index).set_value(
+            self._planner.warm_start
+        )
+        step_times = context.get_abstract_state(self._step_times_index).get_value()
+        elapsed_ms = (time.perf_counter() - start) * 1e3
+        state.get_mutable_abstract_state(self._step_times_index).set_value(
+            [*step_times, elapsed_ms]
+        )
+        return action
+
+    def step_times_ms(self, context: Context) -> list[float]:
+        return list(context.get_abstract_state(self._step_times_index).get_value())
+
+    def Diagnostics(self, context: Context) -> dict[str, Any]:
+        """Per-episode figures the metrics JSON reports."""
+        step_times = self.step_times_ms(context)
+        return {
+            "mpc_step_ms_median": float(np.median(step_times)) if step_times else None,
+            "mpc_model_evaluations_per_step": self.model_evaluations_per_step,
+        }
+
+
+def resolve_expert(spec: str) -> Path:
+    """The directory of an expert: a name under models/learned/experts, or a path."""
+    candidate = Path(spec)
+    if candidate.is_file():
+        candidate = candidate.parent
+    if (candidate / EXPERT_MODEL_FILE).is_file():
+        return candidate
+    shipped = robot.models_directory() / "learned" / "experts" / spec
+    if (shipped / EXPERT_MODEL_FILE).is_file():
+        return shipped
+    raise FileNotFoundError(spec)
+
+
+def shipped_experts() -> list[str]:
+    root = robot.models_directory() / "learned" / "experts"
+    return sorted(p.name for p in root.glob("*") if (p / EXPERT_MODEL_FILE).is_file())
+
+
+def load_expert(directory: Path, *, device: str = "cpu") -> tuple[ForwardModel, MpcConfig]:
+    """The forward model and MPC configuration an expert directory holds."""
+    model = ForwardModel.load(directory / EXPERT_MODEL_FILE, device=device)
+    config_path = directory / EXPERT_CONFIG_FILE
+    config = MpcConfig()
+    if config_path.is_file():
+        try:
+            config = MpcConfig.from_dict(json.loads(config_path.read_text())["mpc"])
+        except (ValueError, KeyError, TypeError) as error:
+            raise ValueError(f"{config_path}: {error}") from None
+    return model, config
+

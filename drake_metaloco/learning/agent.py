@@ -1,0 +1,95 @@
+"""From a configuration to a planner: the one place that maps MPC settings to objects.
+
+An `MpcConfig` is what an expert ships besides its weights (in `expert.json`): the
+planner and its options, the reward's weights and the action limits. It is plain data,
+so training, evaluation and the Drake MPC block build the same planner from it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import torch
+
+from drake_metaloco.learning.planner import Planner, make_planner
+from drake_metaloco.learning.reward import StateIndices, WalkingReward
+from drake_metaloco.learning.sampling import ConstrainedActionSampler
+
+
+@dataclasses.dataclass
+class MpcConfig:
+    """The planner, its options and the reward, at the paper's 50 Hz.
+
+    The default is the planner that walked on this 2-core machine (CEM, 4 × 250 × 10:
+    10 000 model rows per step, the same budget as random shooting 1000 × 10).
+    """
+
+    planner: str = "cem"
+    planner_options: dict[str, Any] = dataclasses.field(
+        default_factory=lambda: {"population": 250, "iterations": 4, "horizon": 10}
+    )
+    reward_options: dict[str, Any] = dataclasses.field(default_factory=dict)
+    constrained: bool = True
+    control_period_s: float = 0.02
+    max_velocity: float = 8.0
+    max_acceleration: float = 80.0
+    max_jerk: float = 8000.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> MpcConfig:
+        names = {field.name for field in dataclasses.fields(cls)}
+        unknown = set(values) - names
+        if unknown:
+            raise ValueError(f"unknown MPC settings {sorted(unknown)}; valid: {sorted(names)}")
+        return cls(**values)
+
+
+def make_action_sampler(
+    lower: np.ndarray,
+    upper: np.ndarray,
+    config: MpcConfig,
+    device: str | torch.device = "cpu",
+) -> ConstrainedActionSampler:
+    """The sampler of the action box and the servo limits (paper III-A2)."""
+    return ConstrainedActionSampler(
+        lower,
+        upper,
+        dt=config.control_period_s,
+        max_velocity=config.max_velocity,
+        max_acceleration=config.max_acceleration,
+        max_jerk=config.max_jerk,
+        constrained=config.constrained,
+        device=device,
+    )
+
+
+def make_reward(config: MpcConfig, indices: StateIndices | None = None) -> WalkingReward:
+    options = dict(config.reward_options)
+    return WalkingReward(indices=indices or StateIndices.spotmicro(), **options)
+
+
+def make_mpc_planner(
+    model: torch.nn.Module,
+    config: MpcConfig,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    device: str | torch.device = "cpu",
+    seed: int = 0,
+) -> Planner:
+    """The planner `config` describes, around `model`, on `device`."""
+    sampler = make_action_sampler(lower, upper, config, device)
+    return make_planner(
+        config.planner,
+        model=model,
+        reward=make_reward(config),
+        sampler=sampler,
+        device=device,
+        seed=seed,
+        **config.planner_options,
+    )
