@@ -123,9 +123,11 @@ class Trainer:
         self.out = out
         scenario = load_scenario(config.condition)
         self._random_runner = EpisodeRunner(MakeScenarioDiagram(scenario, RandomController()))
-        self.model = ForwardModel(
-            ForwardModelConfig(state_dim=OBSERVATION_SIZE, action_dim=robot.NUM_JOINTS)
-        )
+        with torch.random.fork_rng():  # seeded initial weights, global RNG untouched
+            torch.manual_seed(config.seed)
+            self.model = ForwardModel(
+                ForwardModelConfig(state_dim=OBSERVATION_SIZE, action_dim=robot.NUM_JOINTS)
+            )
         self._mpc = MpcController(self.model, config.mpc)
         self._mpc_runner = EpisodeRunner(MakeScenarioDiagram(scenario, self._mpc))
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate)
@@ -135,6 +137,7 @@ class Trainer:
         self.generator = torch.Generator().manual_seed(config.seed)
         self.rows: list[dict[str, Any]] = []
         self.elapsed_s = 0.0
+        self.git_commits = [git_commit()]  # the code each (resumed) part ran
 
     @property
     def next_episode(self) -> int:
@@ -197,6 +200,7 @@ class Trainer:
             "generator": self.generator.get_state(),
             "rows": self.rows,
             "elapsed_s": self.elapsed_s,
+            "git_commits": self.git_commits,
             "dataset_episodes": self.dataset.num_episodes,
         }
         _atomic_torch_save(checkpoint, self.out / CHECKPOINT_FILE)
@@ -229,6 +233,7 @@ class Trainer:
             raise TrainingError(f"{self.out / DATASET_FILE} does not match {path}")
         self.rows = list(checkpoint["rows"])
         self.elapsed_s = float(checkpoint["elapsed_s"])
+        self.git_commits = [*checkpoint.get("git_commits", []), git_commit()]
 
     def _write_log(self) -> None:
         buffer = io.StringIO()
@@ -253,7 +258,8 @@ class Trainer:
                     f"{flag} {value}" for flag, value in self._command_flags().items()
                 ),
                 "config": self.config.to_dict(),
-                "git_commit": git_commit(),
+                "git_commit": self.git_commits[0],
+                "git_commits_of_resumed_parts": self.git_commits[1:],
                 "episodes_done": self.next_episode,
                 "mpc_episodes_done": len(mpc_rows),
                 "wall_time_s": round(self.elapsed_s, 1),

@@ -80,7 +80,7 @@ class MpcController(JointTargetController):
 
     def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
         start = time.perf_counter()
-        observation = torch.as_tensor(
+        observation = torch.tensor(
             self._observation_port.Eval(context), dtype=torch.float32, device=self._device
         )
         command = float(self._command_port.Eval(context)[0])
@@ -89,7 +89,7 @@ class MpcController(JointTargetController):
         )
         self._planner.warm_start = context.get_abstract_state(self._warm_start_index).get_value()
         action = self._planner.plan(
-            observation, torch.as_tensor(history, dtype=torch.float32), command
+            observation, torch.tensor(history, dtype=torch.float32), command
         )
         action = action.cpu().double().numpy()
         state.get_mutable_abstract_state(self._warm_start_index).set_value(

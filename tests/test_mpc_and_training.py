@@ -1,0 +1,117 @@
+"""The MPC block in a diagram, and the training command end to end."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from drake_metaloco import robot
+from drake_metaloco.controllers import ControllerError, make_controller
+from drake_metaloco.controllers.mpc import MpcController
+from drake_metaloco.diagram import MakeScenarioDiagram
+from drake_metaloco.episode import EpisodeRunner
+from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig
+from drake_metaloco.scenario import load_scenario
+from drake_metaloco.train import TrainingConfig, TrainingError, default_mpc_config, train
+
+TINY_MPC = default_mpc_config("cem")
+TINY_MPC.planner_options = {"population": 20, "iterations": 2, "horizon": 3}
+
+
+def tiny_config(**overrides) -> TrainingConfig:
+    values = dict(condition="default", episodes=2, random_episodes=2, episode_duration_s=0.3,
+                  epochs_per_episode=1, batch_size=64, mpc=TINY_MPC)
+    return TrainingConfig(**(values | overrides))
+
+
+def untrained_model() -> ForwardModel:
+    model = ForwardModel(ForwardModelConfig(state_dim=34, action_dim=12))
+    states = np.random.default_rng(0).normal(size=(50, 34))
+    actions = np.tile(robot.nominal_joint_positions(), (50, 1))
+    model.set_normalization((states, actions, states + 0.01))
+    return model
+
+
+def test_mpc_block_runs_in_a_diagram_and_respects_the_joint_box():
+    controller = MpcController(untrained_model(), TINY_MPC)
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller))
+    log = runner.run(duration_s=0.2, seed=0)
+    assert log.actions.shape == (10, 12)
+    assert np.all(log.actions >= robot.action_lower_limits() - 1e-5)
+    assert np.all(log.actions <= robot.action_upper_limits() + 1e-5)
+    assert np.max(np.abs(np.diff(log.actions, axis=0))) / 0.02 <= robot.VELOCITY_LIMIT + 1e-3
+    assert log.extras["mpc_step_ms_median"] > 0
+    assert log.extras["mpc_model_evaluations_per_step"] == 20 * 2 * 3
+
+
+def test_mpc_episode_depends_only_on_its_seed():
+    controller = MpcController(untrained_model(), TINY_MPC)
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller))
+    first, again = (runner.run(duration_s=0.2, seed=4) for _ in range(2))
+    other = runner.run(duration_s=0.2, seed=5)
+    assert np.array_equal(first.actions, again.actions)
+    assert not np.array_equal(first.actions, other.actions)
+
+
+def test_training_runs_end_to_end_and_resume_continues_exactly(tmp_path):
+    torch.manual_seed(0)
+    straight = train(tiny_config(), tmp_path / "straight", progress=False)
+    assert [row["controller"] for row in straight.rows] == ["random"] * 2 + ["mpc"] * 2
+    for name in ["model.pt", "expert.json", "training_log.csv", "dataset.npz",
+                 "learning_curve.png", "checkpoint.pt"]:
+        assert (tmp_path / "straight" / name).is_file()
+
+    # Interrupted after three episodes, then resumed.
+    interrupted = train(tiny_config(episodes=1), tmp_path / "resumed", progress=False)
+    assert interrupted.next_episode == 3
+    checkpoint_path = tmp_path / "resumed" / "checkpoint.pt"
+    checkpoint = torch.load(checkpoint_path, weights_only=False)
+    checkpoint["config"]["episodes"] = 2  # as if it had been stopped, not finished
+    torch.save(checkpoint, checkpoint_path)
+    resumed = train(tiny_config(), tmp_path / "resumed", resume=True, progress=False)
+    assert resumed.next_episode == 4
+    for mine, theirs in zip(resumed.rows, straight.rows, strict=True):
+        assert mine["distance_m"] == theirs["distance_m"]
+        assert mine["train_loss"] == pytest.approx(theirs["train_loss"], nan_ok=True)
+    for name, weight in resumed.model.state_dict().items():
+        assert torch.equal(weight, straight.model.state_dict()[name]), name
+
+    # The directory is an expert the simulate command can run.
+    controller = make_controller(f"expert:{tmp_path / 'straight'}")
+    assert isinstance(controller, MpcController)
+    expert = json.loads((tmp_path / "straight" / "expert.json").read_text())
+    assert expert["training"]["episodes_done"] == 4 and expert["training"]["git_commit"]
+
+
+def test_resume_refuses_a_mismatched_or_corrupted_checkpoint(tmp_path):
+    train(tiny_config(episodes=0), tmp_path / "run", progress=False)
+    with pytest.raises(TrainingError, match="another configuration"):
+        train(tiny_config(seed=3), tmp_path / "run", resume=True, progress=False)
+    with pytest.raises(TrainingError, match="already holds a run"):
+        train(tiny_config(), tmp_path / "run", progress=False)
+    (tmp_path / "run" / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(TrainingError, match="cannot read checkpoint"):
+        train(tiny_config(episodes=0), tmp_path / "run", resume=True, progress=False)
+
+
+def test_train_command_reports_bad_input_with_exit_code_2(tmp_path):
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "drake_metaloco.train", *args],
+                              cwd=tmp_path, capture_output=True, text=True, timeout=120)
+
+    result = run("--condition", "moon", "--out", "x")
+    assert result.returncode == 2 and "valid scenarios" in result.stderr
+    result = run("--out", "empty", "--resume")
+    assert result.returncode == 2 and "nothing to resume" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_corrupted_expert_gives_a_clear_error(tmp_path):
+    (tmp_path / "model.pt").write_bytes(b"garbage")
+    with pytest.raises(ControllerError, match="cannot load expert"):
+        make_controller(f"expert:{tmp_path}")
+    with pytest.raises(ControllerError, match="no expert 'nobody'"):
+        make_controller("expert:nobody")
