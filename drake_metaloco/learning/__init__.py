@@ -1,0 +1,56 @@
+"""Model-based RL for the SpotMicro in plain torch and numpy; nothing here knows Drake.
+
+- ``sampling``: smooth, bounded action sequences (paper III-A2);
+- ``reward``: the per-step walking reward and fall test on predicted states;
+- ``forward_model``: the MLP forward model with frozen z-score normalisation, its file
+  format and its training;
+- ``dataset``: transitions stored per episode with a held-out split by episode;
+- ``planner``: batched roll-outs and the random-shooting, CEM and MPPI planners.
+"""
+
+from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
+from drake_metaloco.learning.forward_model import (
+    ForwardModel,
+    ForwardModelConfig,
+    evaluate_forward_model,
+    fit_forward_model,
+)
+from drake_metaloco.learning.planner import (
+    PLANNERS,
+    CrossEntropyPlanner,
+    MPPIPlanner,
+    Planner,
+    RandomShootingPlanner,
+    make_planner,
+    rollout_returns,
+)
+from drake_metaloco.learning.reward import (
+    FALL_TILT,
+    SPOTMICRO_STATE_DIM,
+    StateIndices,
+    WalkingReward,
+    fallen,
+)
+from drake_metaloco.learning.sampling import ConstrainedActionSampler
+
+__all__ = [
+    "FALL_TILT",
+    "PLANNERS",
+    "SPOTMICRO_STATE_DIM",
+    "ConstrainedActionSampler",
+    "CrossEntropyPlanner",
+    "ForwardModel",
+    "ForwardModelConfig",
+    "MPPIPlanner",
+    "Planner",
+    "RandomShootingPlanner",
+    "StateIndices",
+    "TransitionArrays",
+    "TransitionDataset",
+    "WalkingReward",
+    "evaluate_forward_model",
+    "fallen",
+    "fit_forward_model",
+    "make_planner",
+    "rollout_returns",
+]
