@@ -85,16 +85,29 @@ class TrainingConfig:
         return cls(**values)
 
 
-def default_mpc_config(planner: str = "cem", *, constrained: bool = True) -> MpcConfig:
+DEFAULT_REWARD_OPTIONS = {"height_target": 0.175}  # this model's standing height
+
+
+def default_mpc_config(
+    planner: str = "cem",
+    *,
+    constrained: bool = True,
+    reward_options: dict[str, Any] | None = None,
+) -> MpcConfig:
     """The MPC that training uses unless told otherwise (see the README for why)."""
     if planner not in PLANNER_BUDGETS:
         raise TrainingError(f"unknown planner {planner!r}; valid: {', '.join(PLANNER_BUDGETS)}")
-    return MpcConfig(
+    config = MpcConfig(
         planner=planner,
         planner_options=dict(PLANNER_BUDGETS[planner]),
-        reward_options={"height_target": 0.175},
+        reward_options=DEFAULT_REWARD_OPTIONS | (reward_options or {}),
         constrained=constrained,
     )
+    try:
+        make_reward(config)
+    except (TypeError, ValueError) as error:
+        raise TrainingError(f"invalid --reward options: {error}") from None
+    return config
 
 
 def git_commit() -> str:
@@ -281,7 +294,9 @@ class Trainer:
             "--random-episodes": self.config.random_episodes,
             "--episode-duration": self.config.episode_duration_s, "--seed": self.config.seed,
             "--epochs": self.config.epochs_per_episode,
-            "--planner": self.config.mpc.planner, "--out": str(self.out),
+            "--planner": self.config.mpc.planner,
+            "--reward": "'" + json.dumps(self.config.mpc.reward_options) + "'",
+            "--out": str(self.out),
         } | ({"--unconstrained": ""} if not self.config.mpc.constrained else {})
 
     def plot_learning_curve(self) -> None:
@@ -370,6 +385,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--planner", default="cem", help=", ".join(PLANNER_BUDGETS))
     parser.add_argument("--unconstrained", action="store_true",
                         help="sample uniformly in the action box (the paper's ablation)")
+    parser.add_argument("--reward", type=json.loads, default=None,
+                        help='reward weights and scales as JSON, e.g. \'{"velocity_scale": 0.35}\'')
     parser.add_argument("--epochs", type=int, default=5, help="epochs after each episode")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -391,7 +408,9 @@ def main(argv: list[str] | None = None) -> int:
                 condition=args.condition, episodes=args.episodes,
                 random_episodes=args.random_episodes, episode_duration_s=args.episode_duration,
                 seed=args.seed, epochs_per_episode=args.epochs,
-                mpc=default_mpc_config(args.planner, constrained=not args.unconstrained),
+                mpc=default_mpc_config(
+                    args.planner, constrained=not args.unconstrained, reward_options=args.reward
+                ),
             )
         trainer = train(config, args.out, resume=args.resume)
     except (TrainingError, ScenarioError) as error:
