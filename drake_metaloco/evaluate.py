@@ -1,0 +1,560 @@
+"""The paper's studies as one command: episodes in parallel, a report, plots, statistics.
+
+    python -m drake_metaloco.evaluate --list
+    python -m drake_metaloco.evaluate --study expert --out results/expert
+    python -m drake_metaloco.evaluate --study velocity_tracking --workers 2
+
+Each study writes `episodes.csv` (one row per episode), `report.md` (our figures beside
+the paper's), PNG plots and `summary.json`. Re-running with the same `--out` skips the
+episodes already done, so an interrupted study continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from drake_metaloco.controllers import ControllerError
+from drake_metaloco.scenario import ScenarioError
+
+SERIES_DIR = "series"
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeTask:
+    """One episode of a study: which controller, in which scenario, with which seed."""
+
+    row: str  # e.g. the controller's label in the report
+    column: str  # e.g. the condition
+    controller: str
+    scenario: str
+    seed: int
+    scenario_text: str = ""
+    duration_s: float | None = None
+    keep_series: bool = False
+
+    @property
+    def key(self) -> str:
+        return f"{self.row}|{self.column}|{self.seed}"
+
+    @property
+    def series_name(self) -> str:
+        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in self.key)
+        return f"{safe}.npz"
+
+
+# Episodes ------------------------------------------------------------------------------
+
+_RUNNERS: dict[tuple[str, str, str], Any] = {}  # per worker process: reuse diagrams
+
+
+def run_task(task: EpisodeTask, series_dir: str | None = None) -> dict[str, Any]:
+    """Runs one episode (in whichever process) and returns its metrics row."""
+    from drake_metaloco.controllers import make_controller
+    from drake_metaloco.diagram import MakeScenarioDiagram
+    from drake_metaloco.episode import EpisodeRunner, episode_metrics
+    from drake_metaloco.observation import FORWARD_VELOCITY
+    from drake_metaloco.scenario import load_scenario
+
+    cache_key = (task.controller, task.scenario, task.scenario_text)
+    if cache_key not in _RUNNERS:
+        scenario = load_scenario(task.scenario, text=task.scenario_text or None)
+        systems = MakeScenarioDiagram(scenario, make_controller(task.controller))
+        _RUNNERS[cache_key] = (EpisodeRunner(systems), scenario)
+    runner, scenario = _RUNNERS[cache_key]
+    log = runner.run(duration_s=task.duration_s or scenario.duration_s, seed=task.seed)
+    row = dataclasses.asdict(task) | episode_metrics(log)
+    row["key"] = task.key
+    if task.keep_series and series_dir is not None:
+        series = {
+            "times_s": log.times_s,
+            "commanded_velocity": np.append(log.commands, np.nan)[: len(log.times_s)],
+            "forward_velocity": log.observations[:, FORWARD_VELOCITY],
+            "base_positions": log.base_positions,
+        }
+        series |= {k: np.asarray(v) for k, v in log.extras.items() if not np.isscalar(v)}
+        np.savez_compressed(Path(series_dir) / task.series_name, **series)
+    return row
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_tasks(
+    tasks: list[EpisodeTask],
+    *,
+    workers: int,
+    series_dir: Path,
+    done: Callable[[dict[str, Any]], None],
+    progress: bool = True,
+) -> None:
+    """Runs tasks on `workers` processes (1: in this process), calling `done` per row."""
+    bar = tqdm(total=len(tasks), disable=not progress, unit="episode", file=sys.stderr)
+    if workers <= 1:
+        _init_worker()
+        for task in tasks:
+            done(run_task(task, str(series_dir)))
+            bar.update(1)
+    else:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        with context.Pool(workers, initializer=_init_worker) as pool:
+            results = pool.imap_unordered(_run_task_star, [(t, str(series_dir)) for t in tasks])
+            for row in results:
+                done(row)
+                bar.update(1)
+    bar.close()
+
+
+def _run_task_star(arguments: tuple[EpisodeTask, str]) -> dict[str, Any]:
+    return run_task(*arguments)
+
+
+# Results on disk -----------------------------------------------------------------------
+
+
+class EpisodeTable:
+    """episodes.csv: appended row by row, so an interrupted study loses nothing."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.rows: list[dict[str, Any]] = []
+        if path.is_file():
+            with path.open() as file:
+                self.rows = [_parse_row(row) for row in csv.DictReader(file)]
+        self._columns = list(self.rows[0]) if self.rows else None
+
+    @property
+    def done_keys(self) -> set[str]:
+        return {row["key"] for row in self.rows}
+
+    def append(self, row: dict[str, Any]) -> None:
+        if self._columns is None:
+            self._columns = list(row)
+            with self.path.open("w", newline="") as file:
+                csv.DictWriter(file, fieldnames=self._columns).writeheader()
+        with self.path.open("a", newline="") as file:
+            csv.DictWriter(file, fieldnames=self._columns, extrasaction="ignore").writerow(row)
+        self.rows.append(_parse_row({k: str(v) if v is not None else "" for k, v in row.items()}))
+
+
+def _parse_row(row: dict[str, str]) -> dict[str, Any]:
+    parsed: dict[str, Any] = {}
+    for key, value in row.items():
+        if value in ("True", "False"):
+            parsed[key] = value == "True"
+        elif value in ("", "None"):
+            parsed[key] = None
+        else:
+            try:
+                parsed[key] = float(value) if key not in ("seed",) else int(float(value))
+            except ValueError:
+                parsed[key] = value
+    return parsed
+
+
+# Statistics ----------------------------------------------------------------------------
+
+
+def mean_std(values: Iterable[float]) -> tuple[float, float]:
+    array = np.asarray([v for v in values if v is not None], dtype=float)
+    if array.size == 0:
+        return math.nan, math.nan
+    return float(array.mean()), float(array.std(ddof=1)) if array.size > 1 else 0.0
+
+
+def welch_p_value(first: Iterable[float], second: Iterable[float]) -> float:
+    """Two-sided Welch t-test p-value."""
+    from scipy import stats
+
+    a, b = np.asarray(list(first), float), np.asarray(list(second), float)
+    if a.size < 2 or b.size < 2:
+        return math.nan
+    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
+def cell_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    distance = mean_std(row["distance_m"] for row in rows)
+    successes = sum(not row["fell"] for row in rows)
+    summary = {
+        "episodes": len(rows),
+        "success_rate": successes / len(rows) if rows else math.nan,
+        "distance_mean_m": distance[0],
+        "distance_std_m": distance[1],
+        "jerk_rms_mean": mean_std(row["desired_joint_jerk_rms"] for row in rows)[0],
+    }
+    if rows and rows[0].get("velocity_rmse_mps") is not None:
+        summary["velocity_rmse_mean_mps"] = mean_std(r["velocity_rmse_mps"] for r in rows)[0]
+    if rows and rows[0].get("mpc_step_ms_median") is not None:
+        summary["mpc_step_ms_median"] = float(np.median([r["mpc_step_ms_median"] for r in rows]))
+    return summary
+
+
+def format_cell(summary: dict[str, Any]) -> str:
+    return (
+        f"{summary['success_rate'] * 100:.0f} %, {summary['distance_mean_m']:.2f} ± "
+        f"{summary['distance_std_m']:.2f} m"
+    )
+
+
+def group_rows(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault((row["row"], row["column"]), []).append(row)
+    return groups
+
+
+# Studies -------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class Study:
+    name: str
+    description: str
+    default_episodes: int
+    tasks: Callable[[int, int], list[EpisodeTask]]
+    report: Callable[[list[dict[str, Any]], Path], tuple[str, dict[str, Any]]]
+
+
+def _seeds(seed: int, episodes: int) -> list[int]:
+    return [seed * 1000 + 10_000 + episode for episode in range(episodes)]
+
+
+DEFAULT_EXPERT = "expert:default"
+EXPERT_CONDITIONS = ("default", "amputation", "damaged_motor", "push", "slippery", "lateral_force")
+PAPER_EXPERT = {
+    "default": "100 %, 3.2 ± 0.2 m (Table I)",
+    "slippery": "20 %, 0.7 ± 0.7 m (Table I)",
+    "lateral_force": "40 %, 2.0 ± 1.0 m (Table I)",
+    "damaged_motor": "100 %, 0.7 ± 0.2 m (Table I)",
+    "amputation": "keeps walking on three legs (Fig. 5d)",
+    "push": "withstands several 10 N pushes of 0.2 s",
+}
+
+
+def _expert_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask("default expert", condition, DEFAULT_EXPERT, condition, s)
+        for condition in EXPERT_CONDITIONS
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _expert_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    lines = [
+        "| condition | ours: success, distance | paper |",
+        "|---|---|---|",
+    ]
+    summary = {}
+    for condition in EXPERT_CONDITIONS:
+        cell = groups.get(("default expert", condition))
+        if not cell:
+            continue
+        summary[condition] = cell_summary(cell)
+        lines.append(f"| {condition} | {format_cell(summary[condition])} | "
+                     f"{PAPER_EXPERT[condition]} |")
+    _bar_plot(summary, out / "distance_per_condition.png", "default expert, 10 s episodes")
+    return "\n".join(lines), summary
+
+
+def _ablation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(label, "default", controller, "default", s)
+        for label, controller in (("constrained", DEFAULT_EXPERT),
+                                  ("unconstrained", "expert:default_unconstrained"))
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _ablation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    paper = {"constrained": ("3.16 ± 0.12 m", "2.4e3 ± 60"),
+             "unconstrained": ("1.64 ± 0.12 m", "1.3e4 ± 260")}
+    lines = ["| sampling | success | distance | paper distance | desired-joint jerk RMS (rad/s³) "
+             "| paper jerk |", "|---|---|---|---|---|---|"]
+    summary = {}
+    for label in ("constrained", "unconstrained"):
+        cell = groups.get((label, "default"))
+        if not cell:
+            continue
+        jerk = mean_std(r["desired_joint_jerk_rms"] for r in cell)
+        summary[label] = cell_summary(cell) | {"jerk_rms_std": jerk[1]}
+        s = summary[label]
+        lines.append(
+            f"| {label} | {s['success_rate'] * 100:.0f} % | {s['distance_mean_m']:.2f} ± "
+            f"{s['distance_std_m']:.2f} m | {paper[label][0]} | {jerk[0]:.3g} ± {jerk[1]:.2g} | "
+            f"{paper[label][1]} |"
+        )
+    if len(summary) == 2:
+        a, b = (groups[(label, "default")] for label in ("constrained", "unconstrained"))
+        p_distance = welch_p_value([r["distance_m"] for r in a], [r["distance_m"] for r in b])
+        p_jerk = welch_p_value([r["desired_joint_jerk_rms"] for r in a],
+                               [r["desired_joint_jerk_rms"] for r in b])
+        summary["p_value_distance"], summary["p_value_jerk"] = p_distance, p_jerk
+        lines.append(f"\nWelch t-test: distance p = {p_distance:.2g}, jerk p = {p_jerk:.2g} "
+                     "(paper: p ≤ 0.001 for both, 20 episodes).")
+    _bar_plot(summary, out / "distance_constrained_vs_unconstrained.png", "sampling ablation",
+              keys=("constrained", "unconstrained"))
+    return "\n".join(lines), summary
+
+
+VELOCITY_SCENARIOS = ("varying_velocity", "random_velocity")
+
+
+def _velocity_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask("default expert", scenario, DEFAULT_EXPERT, scenario, s, keep_series=True)
+        for scenario in VELOCITY_SCENARIOS
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _velocity_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    lines = ["| command | success | forward-velocity RMSE to the command (m/s) | distance |",
+             "|---|---|---|---|"]
+    summary = {}
+    for scenario in VELOCITY_SCENARIOS:
+        cell = groups.get(("default expert", scenario))
+        if not cell:
+            continue
+        rmse = mean_std(r["velocity_rmse_mps"] for r in cell)
+        summary[scenario] = cell_summary(cell) | {"velocity_rmse_std_mps": rmse[1]}
+        s = summary[scenario]
+        lines.append(f"| {scenario} | {s['success_rate'] * 100:.0f} % | {rmse[0]:.3f} ± "
+                     f"{rmse[1]:.3f} | {s['distance_mean_m']:.2f} ± {s['distance_std_m']:.2f} m |")
+    lines.append("\nThe paper shows the tracking as a plot (its Fig. 4), with no RMSE; the model "
+                 "was trained at 0.5 m/s only, as the paper's.")
+    _velocity_plot(rows, out)
+    return "\n".join(lines), summary
+
+
+def _velocity_plot(rows: list[dict[str, Any]], out: Path) -> None:
+    plt = _pyplot()
+    figure, axes = plt.subplots(len(VELOCITY_SCENARIOS), 1, figsize=(8, 6), sharex=True)
+    for axis, scenario in zip(np.atleast_1d(axes), VELOCITY_SCENARIOS, strict=True):
+        cell = sorted((r for r in rows if r["column"] == scenario), key=lambda r: r["seed"])
+        for index, row in enumerate(cell[:3]):
+            path = out / SERIES_DIR / EpisodeTask(**_task_fields(row)).series_name
+            if not path.is_file():
+                continue
+            series = np.load(path)
+            if index == 0:
+                axis.plot(series["times_s"], series["commanded_velocity"], "k--", label="command")
+            axis.plot(series["times_s"], _smooth(series["forward_velocity"]), alpha=0.8,
+                      label=f"measured (seed {row['seed']}, 0.2 s mean)")
+        axis.set_title(scenario)
+        axis.set_ylabel("forward velocity (m/s)")
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=7)
+    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
+    figure.tight_layout()
+    figure.savefig(out / "velocity_tracking.png", dpi=110)
+    plt.close(figure)
+
+
+def _smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
+    kernel = np.ones(window) / window
+    return np.convolve(values, kernel, mode="same")
+
+
+def _task_fields(row: dict[str, Any]) -> dict[str, Any]:
+    names = {field.name for field in dataclasses.fields(EpisodeTask)}
+    fields = {k: row[k] for k in names if k in row}
+    fields["seed"] = int(fields["seed"])
+    fields["scenario_text"] = fields.get("scenario_text") or ""
+    return fields
+
+
+PLANNER_EXPERTS = (("CEM (shipped)", DEFAULT_EXPERT),
+                   ("random shooting", "expert:default_random_shooting"))
+
+
+def _planner_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [EpisodeTask(label, "default", controller, "default", s)
+            for label, controller in PLANNER_EXPERTS for s in _seeds(seed, episodes)]
+
+
+def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    lines = ["| planner (10 000 model rows per step) | success, distance | MPC step median |",
+             "|---|---|---|"]
+    summary = {}
+    for label, _ in PLANNER_EXPERTS:
+        cell = groups.get((label, "default"))
+        if not cell:
+            continue
+        summary[label] = cell_summary(cell)
+        step = summary[label].get("mpc_step_ms_median", math.nan)
+        lines.append(f"| {label} | {format_cell(summary[label])} | {step:.1f} ms |")
+    _bar_plot(summary, out / "distance_per_planner.png", "planners at equal model budget",
+              keys=[label for label, _ in PLANNER_EXPERTS])
+    return "\n".join(lines), summary
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _bar_plot(summary: dict[str, Any], path: Path, title: str, keys=None) -> None:
+    keys = [k for k in (keys or summary) if k in summary and isinstance(summary[k], dict)]
+    if not keys:
+        return
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(max(4, 1.2 * len(keys)), 3.5))
+    means = [summary[k]["distance_mean_m"] for k in keys]
+    stds = [summary[k]["distance_std_m"] for k in keys]
+    axis.bar(range(len(keys)), means, yerr=stds, capsize=4, color="tab:blue", alpha=0.8)
+    for index, key in enumerate(keys):
+        axis.text(index, 0.05, f"{summary[key]['success_rate'] * 100:.0f} %", ha="center",
+                  color="white", fontsize=8)
+    axis.set_xticks(range(len(keys)), keys, rotation=20, ha="right")
+    axis.set_ylabel("distance in 10 s (m)")
+    axis.set_title(title)
+    axis.grid(axis="y", alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+STUDIES: dict[str, Study] = {
+    study.name: study
+    for study in [
+        Study("expert", "the default expert in default, amputation, damaged_motor, push, "
+              "slippery and lateral_force", 10, _expert_tasks, _expert_report),
+        Study("sampling_ablation", "constrained vs unconstrained action sampling (experts "
+              "trained each way, same model budget)", 20, _ablation_tasks, _ablation_report),
+        Study("velocity_tracking", "the 0.5 m/s expert following varying and random commands",
+              10, _velocity_tasks, _velocity_report),
+        Study("planners", "CEM vs random shooting experts at equal model evaluations per step",
+              10, _planner_tasks, _planner_report),
+    ]
+}
+
+
+class EvaluationError(ValueError):
+    """An unknown study or bad arguments."""
+
+
+def evaluate(
+    study_name: str,
+    *,
+    episodes: int | None = None,
+    seed: int = 0,
+    out: Path | None = None,
+    workers: int = 1,
+    duration_s: float | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Runs the study's missing episodes and writes its report; returns its summary.
+
+    `duration_s` shortens every episode (for quick checks; the paper's are 10 or 20 s).
+    """
+    if study_name not in STUDIES:
+        raise EvaluationError(f"unknown study {study_name!r}; valid studies: {', '.join(STUDIES)}")
+    study = STUDIES[study_name]
+    episodes = study.default_episodes if episodes is None else episodes
+    if episodes < 1 or workers < 1:
+        raise EvaluationError("need --episodes >= 1 and --workers >= 1")
+    if duration_s is not None and not duration_s > 0:
+        raise EvaluationError(f"--duration must be positive, got {duration_s}")
+    out = out or Path("results") / study_name
+    (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
+    table = EpisodeTable(out / "episodes.csv")
+    all_tasks = [dataclasses.replace(task, duration_s=duration_s or task.duration_s)
+                 for task in study.tasks(episodes, seed)]
+    tasks = [task for task in all_tasks if task.key not in table.done_keys]
+    _check_controllers({task.controller for task in tasks})
+    start = time.perf_counter()
+    run_tasks(tasks, workers=workers, series_dir=out / SERIES_DIR, done=table.append,
+              progress=progress)
+    wall_time = time.perf_counter() - start
+    wanted = {task.key for task in all_tasks}
+    rows = [row for row in table.rows if row["key"] in wanted]
+    body, summary = study.report(rows, out)
+    summary["wall_time_s_this_run"] = wall_time
+    summary["episodes_run_this_run"] = len(tasks)
+    report = (
+        f"# Study `{study_name}`\n\n{study.description}.\n\n"
+        f"{episodes} episodes per cell, seeds from {seed}; success = the whole episode "
+        "without |roll| or |pitch| > π/4. Produced by\n\n"
+        f"    python -m drake_metaloco.evaluate --study {study_name} --episodes {episodes} "
+        f"--seed {seed} --out {out}\n\n{body}\n\n"
+        f"This run: {len(tasks)} episodes in {wall_time:.0f} s with {workers} worker(s).\n"
+    )
+    (out / "report.md").write_text(report)
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    return summary
+
+
+def _check_controllers(controllers: set[str]) -> None:
+    """Fails before any episode runs if a controller cannot be built."""
+    from drake_metaloco.controllers import make_controller
+
+    for controller in sorted(controllers):
+        make_controller(controller)
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--study", help="the study to run (see --list)")
+    parser.add_argument("--list", action="store_true", help="list the studies and exit")
+    parser.add_argument("--episodes", type=int, help="episodes per cell (default: the paper's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="output directory (default results/STUDY)")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--duration", type=float, help="shorten every episode (seconds)")
+    args = parser.parse_args(argv)
+    if args.list:
+        for study in STUDIES.values():
+            print(f"{study.name:20s} {study.description} ({study.default_episodes} episodes)")
+        return 0
+    if not args.study:
+        parser.error("--study is required (or --list)")
+    try:
+        evaluate(args.study, episodes=args.episodes, seed=args.seed, out=args.out,
+                 workers=args.workers, duration_s=args.duration)
+    except (EvaluationError, ScenarioError, ControllerError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    out = args.out or Path("results") / args.study
+    print((out / "report.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
