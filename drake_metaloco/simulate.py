@@ -53,10 +53,13 @@ def run(
     seed: int = 0,
     replay_path: Path | None = None,
     stop_on_fall: bool = True,
+    condition_series_path: Path | None = None,
 ) -> dict:
     """Runs one episode and returns its metrics; writes the replay if `replay_path`.
 
     The episode ends at a fall (|roll| or |pitch| > π/4) unless `stop_on_fall` is False.
+    With a `meta:` controller the condition likelihoods at every step are written to
+    `condition_series_path` (CSV), whose path the metrics then give.
     """
     if duration_s is not None and not duration_s > 0:
         raise ScenarioError(f"--duration must be positive, got {duration_s}")
@@ -76,10 +79,27 @@ def run(
     )
     metrics = {"scenario": scenario_name, "controller": controller, "seed": seed}
     metrics |= episode_metrics(log)
+    if "condition_likelihoods" in log.extras:
+        metrics["condition_names"] = log.extras["condition_names"]
+        metrics["most_likely_condition_share"] = log.extras["most_likely_condition_share"]
+        if condition_series_path is not None:
+            _write_condition_series(Path(condition_series_path), log.extras)
+            metrics["condition_estimates_csv"] = str(condition_series_path)
     if replay_path is not None:
         _write_atomically(Path(replay_path), meshcat.StaticHtml())
         metrics["replay"] = str(replay_path)
     return metrics
+
+
+def _write_condition_series(path: Path, extras: dict) -> None:
+    names = extras["condition_names"]
+    lines = ["time_s," + ",".join(f"likelihood_{name}" for name in names) + ",most_likely"]
+    for time_s, likelihoods in zip(
+        extras["condition_times_s"], extras["condition_likelihoods"], strict=True
+    ):
+        values = ",".join(f"{value:.6g}" for value in likelihoods)
+        lines.append(f"{time_s:.3f},{values},{names[int(likelihoods.argmax())]}")
+    _write_atomically(path, "\n".join(lines) + "\n")
 
 
 def _write_atomically(path: Path, text: str) -> None:
@@ -129,7 +149,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--controller",
         default=DEFAULT_CONTROLLER,
-        help=f"stand, random, or expert:NAME|PATH (default {DEFAULT_CONTROLLER})",
+        help=f"stand, random, expert:NAME|PATH or meta:NAME|PATH (default {DEFAULT_CONTROLLER})",
     )
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
     parser.add_argument("--seed", type=int, default=0)
@@ -166,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             replay_path=replay,
             stop_on_fall=not args.continue_after_fall,
+            condition_series_path=(
+                args.metrics_json.with_suffix(".conditions.csv") if args.metrics_json else None
+            ),
         )
     except (ScenarioError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)

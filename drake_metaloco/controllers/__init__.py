@@ -9,7 +9,7 @@ from __future__ import annotations
 from pydrake.systems.framework import System
 
 SIMPLE_CONTROLLERS = ("stand", "random", "random_unconstrained")
-LEARNED_PREFIXES = ("expert:",)
+LEARNED_PREFIXES = ("expert:", "meta:")
 DEFAULT_CONTROLLER = "stand"
 
 
@@ -33,6 +33,8 @@ def make_controller(spec: str, *, device: str = "cpu") -> System:
         return RandomController(constrained=False)
     if spec.startswith("expert:"):
         return _make_expert(spec.removeprefix("expert:"), device=device)
+    if spec.startswith("meta:"):
+        return _make_meta(spec.removeprefix("meta:"), device=device)
     raise ControllerError(f"unknown controller {spec!r}; valid controllers: {controller_choices()}")
 
 
@@ -57,3 +59,24 @@ def _make_expert(name_or_path: str, *, device: str) -> System:
     except ValueError as error:
         raise ControllerError(f"cannot load expert {name_or_path!r}: {error}") from None
     return MpcController(model, config, device=device)
+
+
+def _make_meta(name_or_path: str, *, device: str) -> System:
+    from drake_metaloco.controllers.meta_adapter import (
+        load_meta_controller,
+        resolve_meta_model,
+        shipped_meta_models,
+    )
+
+    try:
+        directory = resolve_meta_model(name_or_path)
+    except FileNotFoundError:
+        shipped = ", ".join(shipped_meta_models()) or "none shipped"
+        raise ControllerError(
+            f"no meta-trained model {name_or_path!r}: not a shipped one ({shipped}) nor a "
+            "directory holding meta_model.pt"
+        ) from None
+    try:
+        return load_meta_controller(directory, device=device)
+    except ValueError as error:
+        raise ControllerError(f"cannot load meta-trained model {name_or_path!r}: {error}") from None

@@ -14,6 +14,7 @@ from pydrake.systems.framework import Context, State
 
 from drake_metaloco import robot
 from drake_metaloco.controllers.base import JointTargetController
+from drake_metaloco.learning.adaptation import load_parameters_into
 from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.forward_model import ForwardModel
 
@@ -37,15 +38,25 @@ class MpcController(JointTargetController):
         output_ports:
         - desired_joint_positions
 
+    With `adaptive=True` it has one more input port, `adapted_model` (an
+    `AdaptationResult` from the meta-adapter): every step it plans with those weights and
+    that condition latent.
+
     Args:
         model: the forward model (its weights may change between episodes, e.g. while
-            training; the planner always uses the current ones).
+            training; the planner always uses the current ones). For an adaptive MPC, θ*.
         config: planner, options and reward.
         device: where the planner runs ("cpu" or "cuda").
+        adaptive: whether the weights and latent come through `adapted_model`.
     """
 
     def __init__(
-        self, model: ForwardModel, config: MpcConfig, *, device: str | torch.device = "cpu"
+        self,
+        model: ForwardModel,
+        config: MpcConfig,
+        *,
+        device: str | torch.device = "cpu",
+        adaptive: bool = False,
     ) -> None:
         super().__init__()
         if model.config.state_dim != 34 or model.config.action_dim != robot.NUM_JOINTS:
@@ -53,9 +64,20 @@ class MpcController(JointTargetController):
                 f"the model maps {model.config.state_dim} states and "
                 f"{model.config.action_dim} actions; the SpotMicro needs 34 and 12"
             )
-        self._model = model.to(device).eval()
-        self._config = config
         self._device = torch.device(device)
+        self._config = config
+        self._adaptive = adaptive
+        if adaptive:
+            # A working copy the adapted weights are copied into at every step.
+            working = ForwardModel(model.config)
+            working.load_state_dict(model.state_dict())
+            model = working
+            self._adapted_model_port = self.DeclareAbstractInputPort(
+                "adapted_model", AbstractValue.Make(object())
+            )
+        elif model.config.latent_dim:
+            raise ValueError("a model with a condition latent needs adaptive=True")
+        self._model = model.to(device).eval()
         self._planner = make_mpc_planner(
             self._model,
             config,
@@ -88,8 +110,13 @@ class MpcController(JointTargetController):
             self.seed(context) * 1_000_003 + self.step_index(context)
         )
         self._planner.warm_start = context.get_abstract_state(self._warm_start_index).get_value()
+        latent = None
+        if self._adaptive:
+            adapted = self._adapted_model_port.Eval(context)
+            load_parameters_into(self._model, adapted.parameters)
+            latent = adapted.latent.to(self._device)
         action = self._planner.plan(
-            observation, torch.tensor(history, dtype=torch.float32), command
+            observation, torch.tensor(history, dtype=torch.float32), command, latent=latent
         )
         action = action.cpu().double().numpy()
         state.get_mutable_abstract_state(self._warm_start_index).set_value(

@@ -5,11 +5,14 @@
 - ``forward_model``: the MLP forward model with frozen z-score normalisation, its file
   format and its training;
 - ``dataset``: transitions stored per episode with a held-out split by episode;
-- ``planner``: batched roll-outs and the random-shooting, CEM and MPPI planners.
+- ``planner``: batched roll-outs and the random-shooting, CEM and MPPI planners;
+- ``benchmark``: planner step time against bare forward passes
+  (``python -m drake_metaloco.learning.benchmark``).
 """
 
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
 from drake_metaloco.learning.forward_model import (
+    FoldedForwardModel,
     ForwardModel,
     ForwardModelConfig,
     evaluate_forward_model,
@@ -18,9 +21,11 @@ from drake_metaloco.learning.forward_model import (
 from drake_metaloco.learning.planner import (
     PLANNERS,
     CrossEntropyPlanner,
+    DynamicsModel,
     MPPIPlanner,
     Planner,
     RandomShootingPlanner,
+    StepReward,
     make_planner,
     rollout_returns,
 )
@@ -39,12 +44,15 @@ __all__ = [
     "SPOTMICRO_STATE_DIM",
     "ConstrainedActionSampler",
     "CrossEntropyPlanner",
+    "DynamicsModel",
+    "FoldedForwardModel",
     "ForwardModel",
     "ForwardModelConfig",
     "MPPIPlanner",
     "Planner",
     "RandomShootingPlanner",
     "StateIndices",
+    "StepReward",
     "TransitionArrays",
     "TransitionDataset",
     "WalkingReward",

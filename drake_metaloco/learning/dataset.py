@@ -121,7 +121,10 @@ class TransitionDataset:
         return self._episodes[episode_index]
 
     def train_arrays(self) -> TransitionArrays:
-        """All transitions of the training episodes, concatenated in episode order."""
+        """All transitions of the training episodes, concatenated in episode order.
+
+        The arrays are cached until the next ``add_episode``: do not modify them in place.
+        """
         return self._concatenated("train")
 
     def heldout_arrays(self) -> TransitionArrays:
@@ -221,8 +224,6 @@ class TransitionDataset:
                 np.zeros((0, self.action_dim), np.float32),
                 np.zeros((0, self.state_dim), np.float32),
             )
-        for array in arrays:
-            array.flags.writeable = False
         self._cache[split] = arrays
         return arrays
 

@@ -75,7 +75,8 @@ class ForwardModel(nn.Module):
         input_dim = config.state_dim + config.action_dim
         sizes = (input_dim + config.latent_dim, *config.hidden_sizes, config.state_dim)
         self.layers = nn.ModuleList(
-            nn.Linear(size_in, size_out) for size_in, size_out in zip(sizes[:-1], sizes[1:])
+            nn.Linear(size_in, size_out)
+            for size_in, size_out in zip(sizes[:-1], sizes[1:], strict=True)
         )
         self.register_buffer("input_mean", torch.zeros(input_dim))
         self.register_buffer("input_std", torch.ones(input_dim))
@@ -135,7 +136,9 @@ class ForwardModel(nn.Module):
         inputs = torch.cat((state, action), dim=-1).sub_(self.input_mean).div_(self.input_std)
         if self.config.latent_dim:
             if latent is None:
-                raise ValueError(f"this model needs a latent vector of size {self.config.latent_dim}")
+                raise ValueError(
+                    f"this model needs a latent vector of size {self.config.latent_dim}"
+                )
             latent = latent.to(inputs.dtype).expand(*inputs.shape[:-1], self.config.latent_dim)
             inputs = torch.cat((inputs, latent), dim=-1)
         elif latent is not None:
@@ -256,7 +259,9 @@ class ForwardModel(nn.Module):
         model.metadata = dict(contents.get("metadata") or {})
         return model.to(device).eval()
 
-    def _check_shapes(self, states: np.ndarray, actions: np.ndarray, next_states: np.ndarray) -> None:
+    def _check_shapes(
+        self, states: np.ndarray, actions: np.ndarray, next_states: np.ndarray
+    ) -> None:
         config = self.config
         if (
             states.ndim != 2
@@ -295,25 +300,28 @@ class FoldedForwardModel:
 
     def __call__(self, state: Tensor, action: Tensor, latent: Tensor | None = None) -> Tensor:
         """The predicted next state, as ``ForwardModel.forward`` (up to rounding)."""
-        if self.latent_dim:
-            if latent is None:
-                raise ValueError(f"this model needs a latent vector of size {self.latent_dim}")
-            latent = latent.to(state.dtype).expand(*state.shape[:-1], self.latent_dim)
-            inputs = torch.cat((state, action, latent), dim=-1)
-        elif latent is not None:
+        if self.latent_dim and latent is None:
+            raise ValueError(f"this model needs a latent vector of size {self.latent_dim}")
+        if not self.latent_dim and latent is not None:
             raise ValueError("this model has no latent input (latent_dim = 0)")
+        if state.dim() != 2 or action.dim() != 2:  # addmm takes matrices; planners pass them
+            batch_shape = torch.broadcast_shapes(state.shape[:-1], action.shape[:-1])
+            flat = [
+                value.expand(*batch_shape, value.shape[-1]).reshape(-1, value.shape[-1])
+                for value in (state, action)
+            ]
+            if latent is not None:
+                latent = latent.expand(*batch_shape, self.latent_dim).reshape(-1, self.latent_dim)
+            next_state = self(flat[0], flat[1], latent)
+            return next_state.reshape(*batch_shape, next_state.shape[-1])
+        if latent is None:
+            hidden = torch.cat((state, action), dim=-1)
         else:
-            inputs = torch.cat((state, action), dim=-1)
-        batch_shape = inputs.shape[:-1]
-        hidden = inputs.reshape(-1, inputs.shape[-1])
+            latent = latent.to(state.dtype).expand(state.shape[0], self.latent_dim)
+            hidden = torch.cat((state, action, latent), dim=-1)
         for bias, weight_transposed in self._layers:
             hidden = torch.relu_(torch.addmm(bias, hidden, weight_transposed))
-        next_state = torch.addmm(
-            state.reshape(-1, state.shape[-1]) + self._last_bias,
-            hidden,
-            self._last_weight_transposed,
-        )
-        return next_state.reshape(*batch_shape, next_state.shape[-1])
+        return torch.addmm(state + self._last_bias, hidden, self._last_weight_transposed)
 
 
 def fit_forward_model(

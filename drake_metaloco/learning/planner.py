@@ -59,7 +59,8 @@ def rollout_returns(
 ) -> Tensor:
     """Discounted predicted return of each action sequence from ``state``.
 
-    ``state`` is (S,) or (N, S); ``sequences`` (N, H, A). All N roll-outs advance through
+    ``state`` is (S,) or (N, S); ``sequences`` (N, H, A); ``commanded_velocity`` a float or
+    a tensor of shape () or (N,). All N roll-outs advance through
     the model in one batch per step; step h's reward r(s_{h+1}) is weighted by
     discount**h. With ``stop_at_predicted_fall`` a roll-out earns nothing from the first
     predicted state where the reward's fall test is true on: a model that predicts a fall
@@ -171,7 +172,9 @@ class _SamplingPlanner(Planner):
         self.discount = float(discount)
         self.stop_at_predicted_fall = stop_at_predicted_fall
         if generator is not None and generator.device.type != self.device.type:
-            raise ValueError(f"the generator is on {generator.device}, the planner on {self.device}")
+            raise ValueError(
+                f"the generator is on {generator.device}, the planner on {self.device}"
+            )
         self.generator = generator or torch.Generator(device=self.device)
         if generator is None:
             self.generator.manual_seed(seed)
@@ -280,9 +283,16 @@ class _WarmStartedPlanner(_SamplingPlanner):
 
     def _initial_mean(self, history: Tensor) -> Tensor:
         """Last step's mean shifted by one (its last step repeated), else hold still."""
-        if self._previous_mean is None:
+        previous = self._previous_mean
+        if previous is None:
             return history[-1].expand(self.horizon, -1).clone()
-        return torch.cat((self._previous_mean[1:], self._previous_mean[-1:]))
+        previous = torch.as_tensor(previous, dtype=torch.float32, device=self.device)
+        if previous.shape != (self.horizon, self.sampler.action_dim):
+            raise ValueError(
+                f"warm_start must have shape ({self.horizon}, {self.sampler.action_dim}), got "
+                f"{tuple(previous.shape)}"
+            )
+        return torch.cat((previous[1:], previous[-1:]))
 
     def _first_action_in_bounds(self, action: Tensor, history: Tensor) -> Tensor:
         """Clip a mean's first action into the first step's interval (convexity keeps it
@@ -389,9 +399,7 @@ class CrossEntropyPlanner(_WarmStartedPlanner):
                 elites = sequences[elite_rows]
                 new_mean = elites.mean(dim=0)
                 mean = (
-                    new_mean
-                    if self.momentum == 0.0
-                    else torch.lerp(new_mean, mean, self.momentum)
+                    new_mean if self.momentum == 0.0 else torch.lerp(new_mean, mean, self.momentum)
                 )
                 std = elites.std(dim=0, correction=0).clamp_(min=self.std_floor)
             self._previous_mean = mean
@@ -407,7 +415,7 @@ class MPPIPlanner(_WarmStartedPlanner):
     Each of ``iterations`` rounds draws ``num_sequences`` sequences around the mean with
     std ``noise_std`` (rad), projects them, and replaces the mean by the average weighted
     by softmax(return / temperature). Returns the mean's first action; warm-started like
-    CEM.
+    CEM. ``last_predicted_return`` is the best sampled sequence's return.
     """
 
     def __init__(
@@ -459,9 +467,7 @@ class MPPIPlanner(_WarmStartedPlanner):
             state, history = self._inputs(state, history)
             mean = self._initial_mean(history)
             for _ in range(self.iterations):
-                sequences = self._noisy_sequences(
-                    mean, self.noise_std, self.num_sequences, history
-                )
+                sequences = self._noisy_sequences(mean, self.noise_std, self.num_sequences, history)
                 returns = self._returns(state, sequences, commanded_velocity, latent)
                 weights = torch.softmax(returns / self.temperature, dim=0)
                 mean = torch.einsum("n,nha->ha", weights, sequences)

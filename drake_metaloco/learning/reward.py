@@ -116,9 +116,7 @@ class WalkingReward:
                 f"states have {states.shape[-1]} entries; the indices need "
                 f"{self.indices.max_index() + 1}"
             )
-        columns, targets, inverse_scales, weights, squared_tilt_limits = self._constants_for(
-            states
-        )
+        columns, targets, inverse_scales, weights, squared_tilt_limits = self._constants_for(states)
         # Scaled errors of (forward velocity, height, roll, pitch, yaw); the velocity's
         # target is the command.
         errors = torch.index_select(states, -1, columns).sub_(targets)
@@ -140,7 +138,13 @@ class WalkingReward:
         if constants is None:
             indices = self.indices
             columns = torch.tensor(
-                [indices.forward_velocity, indices.height, indices.roll, indices.pitch, indices.yaw],
+                [
+                    indices.forward_velocity,
+                    indices.height,
+                    indices.roll,
+                    indices.pitch,
+                    indices.yaw,
+                ],
                 device=states.device,
             )
             options = {"device": states.device, "dtype": states.dtype}

@@ -17,13 +17,15 @@ must satisfy
     a_t + sum_{k >= 1} max(d - k*delta, 0) <= upper   (and the mirror image at lower).
 
 The left side is convex, piecewise linear and increasing in a_t, so the bound is an
-upper limit on a_t with a closed form (see ``_largest_stoppable_displacement``). With it,
+upper limit on a_t with a closed form (see ``_braking_interval``). With it,
 a history that is itself within the limits and can still stop ("viable") always leaves a
 non-empty interval, for every later step too, provided max_jerk * dt >= 2 *
 max_acceleration: then the jerk limit can never stop the acceleration from jumping to
 -max_acceleration, and braking is always possible. The paper's limits (8 rad/s, 80 rad/s²,
 8000 rad/s³ at dt = 0.02 s) meet this exactly (jerk_max * dt = 160 = 2 * 80), so the jerk
-limit never binds for them. With a smaller jerk limit the interval can become empty.
+limit never binds for them, and after the first step (which checks the history's own
+acceleration) its interval is not computed. With a smaller jerk limit it is computed at
+every step, and the interval can become empty.
 
 When the interval is empty anyway (an infeasible history, e.g. from a user or after a
 reset), the constraints are applied in order of priority - box, velocity, acceleration,
@@ -133,7 +135,8 @@ class ConstrainedActionSampler:
         position, displacement, displacement_change = _history_differences(history)
         constants = self._constants_for(history.shape[0]) if history.dim() == 3 else self._constants
         interval = self._interval(position, displacement, displacement_change, constants)
-        interval = interval.add_(position)
+        # Back to absolute positions; clip away the rounding of (upper - p) + p.
+        interval = torch.clamp(interval.add_(position), self.lower, self.upper)
         return interval[0], interval[1]
 
     def sample(
@@ -194,15 +197,17 @@ class ConstrainedActionSampler:
             constants = batch_constants if position.dim() == 2 else self._constants
             # After the first step the previous one met the acceleration limit, so a jerk
             # limit of at least 2 * max_acceleration / dt cannot bind (module docstring).
-            jerk = displacement_change if step == 0 or self._jerk_can_bind else None
-            interval = self._interval(position, displacement, jerk, constants)
+            use_jerk = step == 0 or self._jerk_can_bind
+            interval = self._interval(
+                position, displacement, displacement_change if use_jerk else None, constants
+            )
             low, high = interval[0], interval[1]
             if mode == "sample":
                 step_displacement = torch.addcmul(low, values[:, step], high - low)
             else:
                 step_displacement = torch.clamp(values[:, step] - position, low, high)
             new_position = torch.add(position, step_displacement, out=output[step])
-            if jerk is not None or self._jerk_can_bind:
+            if self._jerk_can_bind:
                 displacement_change = step_displacement - displacement
             displacement = step_displacement
             position = new_position
@@ -224,31 +229,31 @@ class ConstrainedActionSampler:
         constraint is skipped when ``displacement_change`` is None. ``constants`` are the
         limits already expanded to the batch shape, because broadcasting costs time.
         """
-        # Distances to the walls (p - lower, upper - p); the box interval is (-, +) of them.
-        wall_distance = torch.addcmul(constants.distance_offset, constants.distance_sign, position)
-        box = wall_distance * constants.box_sign
+        # The box as displacements: (lower - p, upper - p); their sizes are wall distances.
+        box = constants.box - position
         interval = _intersect(box, constants.velocity)
         interval = _intersect(interval, displacement + constants.acceleration)
         if displacement_change is not None:
             jerk_centre = displacement + displacement_change
             interval = _intersect(interval, jerk_centre + constants.jerk)
-        return _intersect(interval, self._braking_interval(wall_distance, box, constants))
+        return _intersect(interval, self._braking_interval(box, constants))
 
     @staticmethod
-    def _braking_interval(wall_distance: Tensor, box: Tensor, constants: _Constants) -> Tensor:
+    def _braking_interval(box: Tensor, constants: _Constants) -> Tensor:
         """Largest displacements towards each wall that can still stop in time, signed.
 
         Solves d + sum_{k>=1} max(d - k*delta, 0) <= r for the largest d, r the distance to
         the wall. On the piece where m = floor(d/delta) terms are positive the left side is
         (m+1)*d - delta*m*(m+1)/2; at d = m*delta it equals delta*m*(m+1)/2, so m =
-        floor(sqrt(2*r/delta + 1/4) - 1/2) and d = (r + delta*m*(m+1)/2) / (m+1). Here r
-        enters signed, as ``box``; outside the box m = 0 and the bound is the box's.
+        floor(sqrt(2*r/delta + 1/4) - 1/2) and d = r/(m+1) + delta*m/2. The distances enter
+        signed, as ``box`` = (-r_lower, +r_upper); outside the box m = 0 and the bound is
+        the box's.
         """
-        pieces = torch.addcmul(constants.quarter, wall_distance, constants.two_over_acceleration)
+        pieces = torch.addcmul(constants.quarter, box, constants.signed_two_over_acceleration)
         pieces = pieces.clamp_(min=0.25).sqrt_().sub_(constants.half).floor_()
-        pieces_plus_one = pieces + constants.one
-        pieces.mul_(pieces_plus_one)
-        return torch.addcmul(box, pieces, constants.signed_half_acceleration).div_(pieces_plus_one)
+        return torch.addcmul(
+            box / (pieces + constants.one), pieces, constants.signed_half_acceleration
+        )
 
     def _constants_for(self, batch_size: int) -> _Constants:
         """The limits expanded to (batch_size, action_dim), cached per batch size."""
@@ -275,16 +280,14 @@ class _Constants:
     """Per-step limits stacked as (low side, high side) = shape (2, A), or expanded to
     (2, batch, A) for one batch size."""
 
-    distance_offset: Tensor  # (-lower, upper)
-    distance_sign: Tensor  # (+1, -1)
-    box_sign: Tensor  # (-1, +1)
+    box: Tensor  # (lower, upper)
     velocity: Tensor  # (-v*dt, v*dt)
     acceleration: Tensor  # (-a*dt^2, a*dt^2)
     jerk: Tensor  # (-j*dt^3, j*dt^3)
     quarter: Tensor
     half: Tensor
     one: Tensor
-    two_over_acceleration: Tensor  # 2 / (a*dt^2)
+    signed_two_over_acceleration: Tensor  # (-, +) 2 / (a*dt^2)
     signed_half_acceleration: Tensor  # (-, +) a*dt^2 / 2
 
     @classmethod
@@ -307,16 +310,14 @@ class _Constants:
             return both(-value, value)
 
         return cls(
-            distance_offset=both(-lower, upper),
-            distance_sign=both(ones, -ones),
-            box_sign=symmetric(ones),
+            box=both(lower, upper),
             velocity=symmetric(velocity_step),
             acceleration=symmetric(acceleration_step),
             jerk=symmetric(jerk_step),
             quarter=both(ones, ones) * 0.25,
             half=both(ones, ones) * 0.5,
             one=both(ones, ones),
-            two_over_acceleration=both(2.0 / acceleration_step, 2.0 / acceleration_step),
+            signed_two_over_acceleration=symmetric(2.0 / acceleration_step),
             signed_half_acceleration=symmetric(0.5 * acceleration_step),
         )
 

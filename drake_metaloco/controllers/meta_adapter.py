@@ -1,0 +1,224 @@
+"""The online meta-adapter (Algorithm 4) as a 50 Hz LeafSystem, and the `meta:` controller.
+
+At every control step the adapter adds the last transition (s, a, s′) to a window of the
+past K, scores every condition latent with the meta-trained weights θ*, picks the most
+likely condition and adapts θ and its latent from (θ*, C_i*) on the window. The adapted
+model reaches the MPC through the `adapted_model` port.
+
+The two updates are periodic unrestricted updates at the same ticks, which Drake runs
+simultaneously: the MPC at step k plans with the model adapted on transitions up to
+step k − 1, 20 ms old (on a robot the adaptation's own compute time would cost that too).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem, State
+
+from drake_metaloco import robot
+from drake_metaloco.controllers.base import CONTROL_PERIOD_S
+from drake_metaloco.controllers.mpc import MpcController
+from drake_metaloco.learning.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
+from drake_metaloco.learning.agent import MpcConfig
+from drake_metaloco.learning.reptile import MetaModel
+from drake_metaloco.observation import OBSERVATION_SIZE
+
+META_MODEL_FILE = "meta_model.pt"
+META_CONFIG_FILE = "meta.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class TransitionWindow:
+    """The adapter's memory: the last observation and the past K transitions."""
+
+    previous_observation: np.ndarray | None = None
+    states: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, OBSERVATION_SIZE)))
+    actions: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros((0, robot.NUM_JOINTS))
+    )
+    next_states: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros((0, OBSERVATION_SIZE))
+    )
+
+    def appended(self, observation: np.ndarray, action: np.ndarray, window: int) -> TransitionWindow:
+        if self.previous_observation is None:
+            return dataclasses.replace(self, previous_observation=observation)
+        return TransitionWindow(
+            previous_observation=observation,
+            states=np.vstack([self.states, self.previous_observation])[-window:],
+            actions=np.vstack([self.actions, action])[-window:],
+            next_states=np.vstack([self.next_states, observation])[-window:],
+        )
+
+
+class MetaAdapterSystem(LeafSystem):
+    """Algorithm 4 at 50 Hz: which condition is this, and the model adapted to it.
+
+    .. pydrake_system::
+
+        name: MetaAdapterSystem
+        input_ports:
+        - observation
+        - desired_joint_positions
+        output_ports:
+        - adapted_model
+        - condition_likelihoods
+
+    `desired_joint_positions` is the MPC's output: the action held since the last step.
+    `condition_likelihoods` sums to one, one entry per meta-training condition.
+
+    Args:
+        meta_model: θ*, the condition latents and their names.
+        config: window K, inner steps, learning rate, what is adapted.
+    """
+
+    def __init__(self, meta_model: MetaModel, config: AdaptationConfig | None = None) -> None:
+        super().__init__()
+        self._adapter = MetaAdapter(meta_model, config)
+        self._config = self._adapter.config
+        self._condition_names = tuple(meta_model.condition_names)
+        self._observation_port = self.DeclareVectorInputPort("observation", OBSERVATION_SIZE)
+        self._action_port = self.DeclareVectorInputPort("desired_joint_positions", robot.NUM_JOINTS)
+        empty = np.zeros((0, OBSERVATION_SIZE))
+        initial = self._adapter.adapt(empty, np.zeros((0, robot.NUM_JOINTS)), empty)
+        self._window_index = self.DeclareAbstractState(AbstractValue.Make(TransitionWindow()))
+        self._result_index = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self._log_index = self.DeclareAbstractState(AbstractValue.Make(()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(CONTROL_PERIOD_S, 0.0, self._Adapt)
+        self.DeclareStateOutputPort("adapted_model", self._result_index)
+        self.DeclareVectorOutputPort(
+            "condition_likelihoods", len(self._condition_names), self.CalcConditionLikelihoods,
+            prerequisites_of_calc={self.abstract_state_ticket(self._result_index)},
+        )
+
+    @property
+    def condition_names(self) -> tuple[str, ...]:
+        return self._condition_names
+
+    def _Adapt(self, context: Context, state: State) -> None:
+        start = time.perf_counter()
+        window = context.get_abstract_state(self._window_index).get_value()
+        window = window.appended(
+            self._observation_port.Eval(context).copy(),
+            self._action_port.Eval(context).copy(),
+            self._config.window,
+        )
+        result = self._adapter.adapt(window.states, window.actions, window.next_states)
+        elapsed_ms = (time.perf_counter() - start) * 1e3
+        state.get_mutable_abstract_state(self._window_index).set_value(window)
+        state.get_mutable_abstract_state(self._result_index).set_value(result)
+        log = context.get_abstract_state(self._log_index).get_value()
+        entry = (context.get_time(), result.likelihoods.cpu().numpy(), elapsed_ms)
+        state.get_mutable_abstract_state(self._log_index).set_value((*log, entry))
+
+    def CalcConditionLikelihoods(self, context: Context, output: BasicVector) -> None:
+        result: AdaptationResult = context.get_abstract_state(self._result_index).get_value()
+        output.SetFromVector(result.likelihoods.cpu().numpy())
+
+    def Diagnostics(self, context: Context) -> dict[str, Any]:
+        log = context.get_abstract_state(self._log_index).get_value()
+        if not log:
+            return {}
+        times, likelihoods, step_ms = zip(*log, strict=True)
+        likelihoods = np.asarray(likelihoods)
+        chosen = likelihoods.argmax(axis=1)
+        return {
+            "adapter_step_ms_median": float(np.median(step_ms)),
+            "condition_times_s": np.asarray(times),
+            "condition_likelihoods": likelihoods,
+            "condition_names": list(self._condition_names),
+            "most_likely_condition_share": {
+                name: float(np.mean(chosen == i)) for i, name in enumerate(self._condition_names)
+            },
+        }
+
+
+class MetaController(Diagram):
+    """The `meta:` controller: the meta-adapter feeding an adaptive MPC.
+
+    .. pydrake_system::
+
+        name: MetaController
+        input_ports:
+        - observation
+        - commanded_forward_velocity
+        output_ports:
+        - desired_joint_positions
+        - condition_likelihoods
+    """
+
+    def __init__(
+        self,
+        meta_model: MetaModel,
+        mpc_config: MpcConfig,
+        adaptation_config: AdaptationConfig | None = None,
+        *,
+        device: str = "cpu",
+    ) -> None:
+        super().__init__()
+        builder = DiagramBuilder()
+        self.adapter = builder.AddNamedSystem(
+            "meta_adapter", MetaAdapterSystem(meta_model, adaptation_config)
+        )
+        self.mpc = builder.AddNamedSystem(
+            "mpc", MpcController(meta_model.model, mpc_config, device=device, adaptive=True)
+        )
+        builder.Connect(self.adapter.GetOutputPort("adapted_model"),
+                        self.mpc.GetInputPort("adapted_model"))
+        builder.Connect(self.mpc.GetOutputPort("desired_joint_positions"),
+                        self.adapter.GetInputPort("desired_joint_positions"))
+        builder.ExportInput(self.mpc.GetInputPort("observation"), "observation")
+        builder.ConnectInput("observation", self.adapter.GetInputPort("observation"))
+        builder.ExportInput(self.mpc.GetInputPort("commanded_forward_velocity"),
+                            "commanded_forward_velocity")
+        builder.ExportOutput(self.mpc.GetOutputPort("desired_joint_positions"),
+                             "desired_joint_positions")
+        builder.ExportOutput(self.adapter.GetOutputPort("condition_likelihoods"),
+                             "condition_likelihoods")
+        builder.BuildInto(self)
+        self.set_name("meta_controller")
+
+    def Diagnostics(self, context: Context) -> dict[str, Any]:
+        mpc_context = self.GetSubsystemContext(self.mpc, context)
+        adapter_context = self.GetSubsystemContext(self.adapter, context)
+        return self.mpc.Diagnostics(mpc_context) | self.adapter.Diagnostics(adapter_context)
+
+
+def resolve_meta_model(spec: str) -> Path:
+    """The directory of a meta-trained model: a name under models/learned/meta, or a path."""
+    candidate = Path(spec)
+    if candidate.is_file():
+        candidate = candidate.parent
+    if (candidate / META_MODEL_FILE).is_file():
+        return candidate
+    shipped = robot.models_directory() / "learned" / "meta" / spec
+    if (shipped / META_MODEL_FILE).is_file():
+        return shipped
+    raise FileNotFoundError(spec)
+
+
+def shipped_meta_models() -> list[str]:
+    root = robot.models_directory() / "learned" / "meta"
+    return sorted(p.name for p in root.glob("*") if (p / META_MODEL_FILE).is_file())
+
+
+def load_meta_controller(directory: Path, *, device: str = "cpu") -> MetaController:
+    meta_model = MetaModel.load(directory / META_MODEL_FILE, device=device)
+    mpc_config, adaptation = MpcConfig(), AdaptationConfig()
+    config_path = directory / META_CONFIG_FILE
+    if config_path.is_file():
+        try:
+            values = json.loads(config_path.read_text())
+            mpc_config = MpcConfig.from_dict(values["mpc"])
+            adaptation = AdaptationConfig(**values.get("adaptation", {}))
+        except (ValueError, KeyError, TypeError) as error:
+            raise ValueError(f"{config_path}: {error}") from None
+    return MetaController(meta_model, mpc_config, adaptation, device=device)
+

@@ -1,0 +1,144 @@
+"""Meta-trains one forward model with a latent per condition (Reptile, Algorithm 3).
+
+    python -m drake_metaloco.meta_train --experts default slippery lateral_force damaged_motor \\
+        --out models/learned/meta/four_conditions
+
+Reads each expert's transitions (`dataset.npz`, written by the training command), runs
+first-order Reptile with one condition latent per expert, and writes a meta-trained
+model usable as `--controller meta:DIR`: `meta_model.pt` (θ*, latents, condition names)
+and `meta.json` (MPC and adaptation settings, and what made it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from tqdm import tqdm
+
+from drake_metaloco.controllers.meta_adapter import META_CONFIG_FILE, META_MODEL_FILE
+from drake_metaloco.controllers.mpc import load_expert, resolve_expert, shipped_experts
+from drake_metaloco.learning.adaptation import AdaptationConfig
+from drake_metaloco.learning.dataset import TransitionDataset
+from drake_metaloco.learning.reptile import ReptileConfig, meta_train
+from drake_metaloco.train import DATASET_FILE, git_commit
+
+
+class MetaTrainingError(ValueError):
+    """Unknown experts, missing datasets or bad settings."""
+
+
+def load_expert_datasets(experts: list[str]) -> tuple[list[TransitionDataset], list[Path]]:
+    datasets, directories = [], []
+    for name in experts:
+        try:
+            directory = resolve_expert(name)
+        except FileNotFoundError:
+            raise MetaTrainingError(
+                f"no expert {name!r}; shipped experts: {', '.join(shipped_experts()) or 'none'}"
+            ) from None
+        path = directory / DATASET_FILE
+        if not path.is_file():
+            raise MetaTrainingError(f"expert {name!r} has no {DATASET_FILE} in {directory}")
+        try:
+            datasets.append(TransitionDataset.load(path))
+        except ValueError as error:
+            raise MetaTrainingError(f"cannot read {path}: {error}") from None
+        directories.append(directory)
+    return datasets, directories
+
+
+def run_meta_training(
+    experts: list[str],
+    out: Path,
+    config: ReptileConfig,
+    *,
+    adaptation: AdaptationConfig | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Meta-trains on the experts' data and writes the meta-trained model to `out`."""
+    if len(set(experts)) != len(experts) or not experts:
+        raise MetaTrainingError(f"need distinct experts, got {experts}")
+    datasets, directories = load_expert_datasets(experts)
+    _, mpc_config = load_expert(directories[0])  # the planner the experts walked with
+    out.mkdir(parents=True, exist_ok=True)
+    bar = tqdm(total=config.outer_iterations, disable=not progress, desc="reptile",
+               unit="iteration", file=sys.stderr)
+    log_rows: list[dict[str, Any]] = []
+
+    def report(iteration: int, info) -> None:
+        losses = {name: float(value) for name, value in info["losses"].items()}
+        log_rows.append({"iteration": iteration, "meta_step": info["meta_step"], **losses})
+        bar.n = iteration
+        bar.set_postfix({name: f"{value:.3g}" for name, value in losses.items()})
+        bar.refresh()
+
+    start = time.perf_counter()
+    meta_model = meta_train(datasets, config, condition_names=experts, progress=report)
+    wall_time = time.perf_counter() - start
+    bar.n = config.outer_iterations
+    bar.close()
+    provenance = {
+        "command": "python -m drake_metaloco.meta_train --experts " + " ".join(experts)
+        + f" --iterations {config.outer_iterations} --seed {config.seed} --out {out}",
+        "git_commit": git_commit(),
+        "wall_time_s": round(wall_time, 1),
+        "experts": {name: str(path) for name, path in zip(experts, directories, strict=True)},
+        "transitions": {name: len(d) for name, d in zip(experts, datasets, strict=True)},
+        "reptile": dataclasses.asdict(config),
+        "evaluation": {
+            key: value for key, value in meta_model.metadata.get("meta_training", {}).items()
+            if key not in ("config", "loss_history")
+        },
+    }
+    meta_model.metadata["provenance"] = provenance
+    meta_model.save(out / META_MODEL_FILE)
+    settings = {
+        "mpc": mpc_config.to_dict(),
+        "adaptation": dataclasses.asdict(adaptation or AdaptationConfig()),
+        "provenance": provenance,
+    }
+    (out / META_CONFIG_FILE).write_text(json.dumps(settings, indent=2, default=str) + "\n")
+    if log_rows:
+        with (out / "meta_training_log.csv").open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=list(log_rows[-1]), restval="")
+            writer.writeheader()
+            writer.writerows(log_rows)
+    return provenance
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--experts", nargs="+", required=True,
+                        help="shipped expert names or expert directories, one per condition")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--iterations", type=int, default=5000, help="outer iterations")
+    parser.add_argument("--inner-steps", type=int, default=10)
+    parser.add_argument("--latent-dim", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    try:
+        config = ReptileConfig(outer_iterations=args.iterations, inner_steps=args.inner_steps,
+                               latent_dim=args.latent_dim, seed=args.seed)
+        provenance = run_meta_training(args.experts, args.out, config)
+    except (MetaTrainingError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(f"meta-trained on {', '.join(args.experts)} in {provenance['wall_time_s']:.0f} s; "
+          f"wrote {args.out / META_MODEL_FILE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,245 @@
+"""Online meta-adaptation: picks the right condition, adapts from θ*, beats a fresh model."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from drake_metaloco.learning.adaptation import (
+    AdaptationConfig,
+    MetaAdapter,
+    load_parameters_into,
+    working_copy,
+)
+from drake_metaloco.learning.dataset import TransitionArrays
+from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig
+from drake_metaloco.learning.reptile import MetaModel, ReptileConfig, meta_train
+
+DT = 0.1
+THETAS = (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0)
+RNG = np.random.default_rng(0)
+STATE_MATRIX = 0.5 * RNG.normal(size=(4, 4))
+ACTION_MATRIX = RNG.normal(size=(4, 2))
+TASK_DIRECTION = np.array([1.0, -1.0, 0.5, 2.0])
+
+
+def task_arrays(theta: float, rows: int, seed: int) -> TransitionArrays:
+    """s' = s + dt (A s + b θ + B a): one task of the family per θ."""
+    rng = np.random.default_rng(seed)
+    states = rng.normal(size=(rows, 4))
+    actions = rng.uniform(-1.0, 1.0, size=(rows, 2))
+    rates = states @ STATE_MATRIX.T + theta * TASK_DIRECTION + actions @ ACTION_MATRIX.T
+    return TransitionArrays(
+        *(array.astype(np.float32) for array in (states, actions, states + DT * rates))
+    )
+
+
+def tensors(arrays: TransitionArrays) -> tuple[torch.Tensor, ...]:
+    return tuple(torch.as_tensor(array) for array in arrays)
+
+
+@pytest.fixture(scope="module")
+def meta_model() -> MetaModel:
+    data = [task_arrays(theta, 2000, seed) for seed, theta in enumerate(THETAS)]
+    config = ReptileConfig(
+        outer_iterations=400, inner_steps=10, inner_batch_size=128, latent_dim=4, log_every=100
+    )
+    return meta_train(data, config, hidden_sizes=(32, 32))
+
+
+def test_condition_losses_pick_the_right_task_from_five_transitions(meta_model):
+    adapter = MetaAdapter(meta_model)
+    for index, theta in enumerate(THETAS):
+        for seed in range(5):
+            window = task_arrays(theta, 5, 1000 + 10 * index + seed)
+            losses = adapter.condition_losses(*window)
+            assert losses.shape == (4,)
+            assert int(torch.argmin(losses)) == index, (theta, losses)
+            result = adapter.adapt(*window)
+            assert result.condition_index == index
+            assert result.condition_name == meta_model.condition_names[index]
+
+
+def test_condition_losses_equal_the_forward_model_loss_per_latent(meta_model):
+    adapter = MetaAdapter(meta_model)
+    states, actions, next_states = tensors(task_arrays(THETAS[1], 5, 3))
+    losses = adapter.condition_losses(states, actions, next_states)
+    with torch.no_grad():
+        expected = torch.stack(
+            [
+                meta_model.model.loss(states, actions, next_states, latent)
+                for latent in meta_model.latents
+            ]
+        )
+    torch.testing.assert_close(losses, expected)
+
+
+def test_likelihoods_sum_to_one_and_follow_the_losses(meta_model):
+    adapter = MetaAdapter(meta_model)
+    losses = torch.tensor([0.3, 0.01, 2.0, 0.5])
+    likelihoods = adapter.likelihoods(losses)
+    assert float(likelihoods.sum()) == pytest.approx(1.0)
+    assert int(torch.argmax(likelihoods)) == 1
+    expected = torch.exp(-losses) / torch.exp(-losses).sum()
+    torch.testing.assert_close(likelihoods, expected)
+    sharp = MetaAdapter(meta_model, AdaptationConfig(temperature=0.01)).likelihoods(losses)
+    assert float(sharp[1]) > 0.99
+    huge = adapter.likelihoods(torch.tensor([1e4, 2e4, 3e4, 1e4 + 1.0]))
+    assert float(huge.sum()) == pytest.approx(1.0) and int(torch.argmax(huge)) == 0
+    uniform = adapter.likelihoods(torch.full((4,), math.nan))
+    torch.testing.assert_close(uniform, torch.full((4,), 0.25))
+
+
+def test_adapt_restarts_from_theta_star_and_leaves_it_unchanged(meta_model):
+    before = [parameter.detach().clone() for parameter in meta_model.model.parameters()]
+    latents_before = meta_model.latents.clone()
+    adapter = MetaAdapter(meta_model, AdaptationConfig(inner_steps=5))
+    window = task_arrays(THETAS[2], 5, 11)
+    first = adapter.adapt(*window)
+    adapter.adapt(*task_arrays(THETAS[0], 5, 12))  # a different window in between
+    again = adapter.adapt(*window)
+    for name, value in first.parameters.items():
+        torch.testing.assert_close(again.parameters[name], value)
+    torch.testing.assert_close(again.latent, first.latent)
+    for parameter, original in zip(meta_model.model.parameters(), before, strict=True):
+        assert torch.equal(parameter, original)
+    assert torch.equal(meta_model.latents, latents_before)
+    changed = [
+        not torch.equal(first.parameters[name], parameter)
+        for name, parameter in meta_model.model.named_parameters()
+    ]
+    assert all(changed)
+    assert not torch.equal(first.latent, meta_model.latent(first.condition_index))
+    assert first.adapted_loss < float(first.losses[first.condition_index])
+    assert first.transitions == 5
+
+
+def test_adapting_theta_star_beats_training_a_fresh_model_with_the_same_steps(meta_model):
+    config = AdaptationConfig(window=32, inner_steps=5)
+    adapter = MetaAdapter(meta_model, config)
+    window = task_arrays(THETAS[3], 32, 21)
+    test_states, test_actions, test_next = tensors(task_arrays(THETAS[3], 500, 22))
+    result = adapter.adapt(*window)
+    adapted = load_parameters_into(working_copy(meta_model), result.parameters)
+    with torch.no_grad():
+        meta_loss = float(adapted.loss(test_states, test_actions, test_next, result.latent))
+
+    torch.manual_seed(5)
+    fresh = ForwardModel(meta_model.model.config)
+    fresh.load_state_dict(
+        {
+            name: value
+            for name, value in meta_model.model.state_dict().items()
+            if "layers" not in name
+        },
+        strict=False,
+    )
+    latent = torch.zeros(meta_model.model.config.latent_dim)
+    optimizer = torch.optim.Adam(fresh.parameters(), lr=config.learning_rate)
+    states, actions, next_states = tensors(window)
+    for _ in range(config.inner_steps):
+        optimizer.zero_grad()
+        fresh.loss(states, actions, next_states, latent).backward()
+        optimizer.step()
+    with torch.no_grad():
+        fresh_loss = float(fresh.loss(test_states, test_actions, test_next, latent))
+    assert meta_loss < 0.05 * fresh_loss, (meta_loss, fresh_loss)
+
+
+def test_adaptation_reduces_the_error_on_an_unseen_task(meta_model):
+    theta = 0.0  # between the training tasks
+    config = AdaptationConfig(window=50, inner_steps=20, learning_rate=1e-2)
+    adapter = MetaAdapter(meta_model, config)
+    result = adapter.adapt(*task_arrays(theta, 50, 31))
+    adapted = load_parameters_into(working_copy(meta_model), result.parameters)
+    states, actions, next_states = tensors(task_arrays(theta, 500, 32))
+    with torch.no_grad():
+        before = min(
+            float(meta_model.model.loss(states, actions, next_states, latent))
+            for latent in meta_model.latents
+        )
+        after = float(adapted.loss(states, actions, next_states, result.latent))
+    assert after < 0.2 * before, (before, after)
+
+
+def test_loaded_parameters_reproduce_the_adapted_loss(meta_model):
+    adapter = MetaAdapter(meta_model)
+    window = task_arrays(THETAS[1], 5, 41)
+    result = adapter.adapt(*window)
+    model = working_copy(meta_model)
+    assert model is not meta_model.model
+    load_parameters_into(model, result.parameters)
+    with torch.no_grad():
+        loss = float(model.loss(*tensors(window), result.latent))
+    assert loss == pytest.approx(result.adapted_loss, rel=1e-5)
+    with pytest.raises(KeyError):
+        load_parameters_into(model, {})
+
+
+def test_latent_only_adaptation_keeps_theta_star(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(adapt_weights=False, learning_rate=1e-2))
+    result = adapter.adapt(*task_arrays(THETAS[0], 5, 51))
+    for name, parameter in meta_model.model.named_parameters():
+        assert torch.equal(result.parameters[name], parameter)
+    assert not torch.equal(result.latent, meta_model.latent(result.condition_index))
+    assert result.adapted_loss < float(result.losses[result.condition_index])
+
+
+def test_zero_inner_steps_returns_the_chosen_condition_unchanged(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(inner_steps=0))
+    result = adapter.adapt(*task_arrays(THETAS[3], 5, 61))
+    assert torch.equal(result.latent, meta_model.latent(3))
+    assert result.adapted_loss == pytest.approx(float(result.losses[3]), rel=1e-5)
+
+
+def test_without_transitions_it_returns_theta_star_and_the_default_condition(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(default_condition=2))
+    empty = (np.zeros((0, 4)), np.zeros((0, 2)), np.zeros((0, 4)))
+    result = adapter.adapt(*empty)
+    assert result.condition_index == 2 and result.transitions == 0
+    torch.testing.assert_close(result.likelihoods, torch.full((4,), 0.25))
+    assert torch.equal(result.latent, meta_model.latent(2))
+    for name, parameter in meta_model.model.named_parameters():
+        assert torch.equal(result.parameters[name], parameter)
+    assert math.isnan(result.adapted_loss) and bool(torch.isnan(result.losses).all())
+    assert bool(torch.isnan(adapter.condition_losses(*empty)).all())
+
+
+def test_only_the_last_window_rows_count(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(window=5))
+    old = task_arrays(THETAS[0], 20, 71)
+    recent = task_arrays(THETAS[3], 5, 72)
+    history = [np.concatenate([a, b]) for a, b in zip(old, recent, strict=True)]
+    assert adapter.adapt(*history).condition_index == 3
+    assert adapter.adapt(*history).transitions == 5
+    one = [array[-1:] for array in history]
+    assert adapter.adapt(*one).transitions == 1
+
+
+def test_bad_shapes_and_configs_are_refused(meta_model):
+    adapter = MetaAdapter(meta_model)
+    states, actions, next_states = task_arrays(THETAS[0], 5, 81)
+    with pytest.raises(ValueError):
+        adapter.adapt(states[:, :3], actions, next_states)
+    with pytest.raises(ValueError):
+        adapter.adapt(states, actions[:4], next_states)
+    with pytest.raises(ValueError):
+        MetaAdapter(meta_model, AdaptationConfig(default_condition=4))
+    for settings in ({"window": 0}, {"temperature": 0.0}, {"optimizer": "lbfgs"}):
+        with pytest.raises(ValueError):
+            AdaptationConfig(**settings)
+
+
+def test_real_sizes_run_and_return_the_right_shapes():
+    torch.manual_seed(0)
+    model = ForwardModel(ForwardModelConfig(34, 12, latent_dim=10, hidden_sizes=(256, 256)))
+    rng = np.random.default_rng(0)
+    model.set_normalization(tuple(rng.normal(size=(50, width)) for width in (34, 12, 34)))
+    meta_model = MetaModel(model.eval(), torch.randn(4, 10), ("a", "b", "c", "d"))
+    adapter = MetaAdapter(meta_model, AdaptationConfig(inner_steps=10))
+    states = torch.randn(5, 34)
+    result = adapter.adapt(states, torch.randn(5, 12), states + 0.01 * torch.randn(5, 34))
+    assert result.likelihoods.shape == (4,) and result.latent.shape == (10,)
+    assert result.parameters["layers.0.weight"].shape == (256, 56)
+    assert math.isfinite(result.adapted_loss)

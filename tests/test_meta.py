@@ -1,0 +1,86 @@
+"""Meta-training end to end on tiny data, and the meta-adapter block in a diagram."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_metaloco.controllers import ControllerError, make_controller
+from drake_metaloco.controllers.meta_adapter import MetaController
+from drake_metaloco.diagram import MakeScenarioDiagram
+from drake_metaloco.episode import EpisodeRunner
+from drake_metaloco.meta_train import MetaTrainingError, run_meta_training
+from drake_metaloco.learning.reptile import ReptileConfig
+from drake_metaloco.scenario import load_scenario
+from drake_metaloco.train import TrainingConfig, default_mpc_config, train
+
+TINY_MPC = default_mpc_config("cem")
+TINY_MPC.planner_options = {"population": 16, "iterations": 1, "horizon": 2}
+
+
+@pytest.fixture(scope="module")
+def tiny_experts(tmp_path_factory):
+    """Two tiny experts (default and slippery) trained by the training code."""
+    root = tmp_path_factory.mktemp("experts")
+    for condition in ("default", "slippery"):
+        config = TrainingConfig(condition=condition, episodes=1, random_episodes=2,
+                                episode_duration_s=0.4, epochs_per_episode=1, batch_size=32,
+                                mpc=TINY_MPC)
+        train(config, root / condition, progress=False)
+    return root
+
+
+@pytest.fixture(scope="module")
+def tiny_meta_model(tiny_experts, tmp_path_factory):
+    out = tmp_path_factory.mktemp("meta") / "two"
+    run_meta_training([str(tiny_experts / "default"), str(tiny_experts / "slippery")], out,
+                      ReptileConfig(outer_iterations=20, inner_steps=2, inner_batch_size=32,
+                                    log_every=5), progress=False)
+    return out
+
+
+def test_meta_training_writes_a_model_with_its_provenance(tiny_meta_model):
+    settings = json.loads((tiny_meta_model / "meta.json").read_text())
+    assert settings["provenance"]["git_commit"]
+    assert settings["provenance"]["reptile"]["outer_iterations"] == 20
+    assert len(settings["provenance"]["transitions"]) == 2
+    assert all(count > 0 for count in settings["provenance"]["transitions"].values())
+    assert (tiny_meta_model / "meta_training_log.csv").is_file()
+
+
+def test_meta_training_refuses_unknown_experts(tmp_path):
+    with pytest.raises(MetaTrainingError, match="no expert 'atlantis'"):
+        run_meta_training(["atlantis"], tmp_path, ReptileConfig(outer_iterations=1))
+
+
+def test_meta_controller_runs_in_a_diagram_and_its_likelihoods_sum_to_one(tiny_meta_model):
+    controller = make_controller(f"meta:{tiny_meta_model}")
+    assert isinstance(controller, MetaController)
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("sequence"), controller))
+    seen = []
+
+    def record(step, root_context):
+        port = controller.GetOutputPort("condition_likelihoods")
+        seen.append(port.Eval(controller.GetMyContextFromRoot(root_context)).copy())
+
+    log = runner.run(duration_s=0.2, seed=1, step_callback=record)
+    likelihoods = np.array(seen)
+    assert likelihoods.shape[1] == 2
+    assert np.allclose(likelihoods.sum(axis=1), 1.0)
+    assert log.extras["condition_likelihoods"].shape == (len(log.actions), 2)
+    assert log.extras["adapter_step_ms_median"] > 0
+    assert log.extras["mpc_step_ms_median"] > 0
+
+
+def test_meta_episode_depends_only_on_its_seed(tiny_meta_model):
+    controller = make_controller(f"meta:{tiny_meta_model}")
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller))
+    first, again = (runner.run(duration_s=0.16, seed=2) for _ in range(2))
+    assert np.array_equal(first.actions, again.actions)
+    assert np.array_equal(first.extras["condition_likelihoods"],
+                          again.extras["condition_likelihoods"])
+
+
+def test_unknown_meta_model_names_the_choices():
+    with pytest.raises(ControllerError, match="no meta-trained model 'nothing'"):
+        make_controller("meta:nothing")
