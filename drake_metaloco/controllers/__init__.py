@@ -10,7 +10,7 @@ from pydrake.systems.framework import System
 
 SIMPLE_CONTROLLERS = ("stand", "random", "random_unconstrained")
 LEARNED_PREFIXES = ("expert:", "meta:")
-DEFAULT_CONTROLLER = "stand"
+DEFAULT_CONTROLLER = "expert:default"
 
 
 class ControllerError(ValueError):
