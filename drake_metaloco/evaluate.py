@@ -230,6 +230,8 @@ class Study:
     default_episodes: int
     tasks: Callable[[int, int], list[EpisodeTask]]
     report: Callable[[list[dict[str, Any]], Path], tuple[str, dict[str, Any]]]
+    #: Shipped models whose `evaluation` entry this study's summary becomes.
+    records_evaluation_of: tuple[str, ...] = ()
 
 
 def _seeds(seed: int, episodes: int) -> list[int]:
@@ -443,7 +445,8 @@ STUDIES: dict[str, Study] = {
     study.name: study
     for study in [
         Study("expert", "the default expert in default, amputation, damaged_motor, push, "
-              "slippery and lateral_force", 10, _expert_tasks, _expert_report),
+              "slippery and lateral_force", 10, _expert_tasks, _expert_report,
+              records_evaluation_of=(DEFAULT_EXPERT,)),
         Study("sampling_ablation", "constrained vs unconstrained action sampling (experts "
               "trained each way, same model budget)", 20, _ablation_tasks, _ablation_report),
         Study("velocity_tracking", "the 0.5 m/s expert following varying and random commands",
@@ -506,7 +509,27 @@ def evaluate(
     )
     (out / "report.md").write_text(report)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    if duration_s is None:
+        command = (f"python -m drake_metaloco.evaluate --study {study_name} --episodes "
+                   f"{episodes} --seed {seed}")
+        for controller in study.records_evaluation_of:
+            record_evaluation(controller, command, summary)
     return summary
+
+
+def record_evaluation(controller: str, command: str, summary: dict[str, Any]) -> None:
+    """Writes a study's figures into a shipped model's metadata (`expert.json`)."""
+    from drake_metaloco.controllers.mpc import EXPERT_CONFIG_FILE, resolve_expert
+
+    if not controller.startswith("expert:"):
+        return
+    try:
+        path = resolve_expert(controller.removeprefix("expert:")) / EXPERT_CONFIG_FILE
+    except FileNotFoundError:
+        return
+    values = json.loads(path.read_text()) if path.is_file() else {}
+    values["evaluation"] = {"command": command, "summary": _json_safe(summary)}
+    path.write_text(json.dumps(values, indent=2) + "\n")
 
 
 def _check_controllers(controllers: set[str]) -> None:

@@ -18,9 +18,9 @@ friction_0.6:
   friction: {times_s: [0.0], values: [0.6]}
 
 lateral_force:
-  description: "A constant 4 N lateral 'wind' on the base, to the left, all episode."
+  description: "A constant 3.5 N lateral 'wind' on the base, to the left, all episode."
   pushes:
-    - {start_s: 0.0, duration_s: .inf, force_N: [0.0, 4.0, 0.0]}
+    - {start_s: 0.0, duration_s: .inf, force_N: [0.0, 3.5, 0.0]}
 
 push:
   description: "Four lateral 10 N pushes of 0.2 s on the base, alternating sides."
@@ -59,4 +59,4 @@ sequence:
     - {joint: front_right_hip_pitch, angle_rad: 0.5, start_s: 5.0, end_s: 10.0}
   friction: {times_s: [0.0, 10.0, 10.0, 15.0, 15.0], values: [0.8, 0.8, 0.2, 0.2, 0.8]}
   pushes:
-    - {start_s: 15.0, duration_s: 5.0, force_N: [0.0, 4.0, 0.0]}
+    - {start_s: 15.0, duration_s: 5.0, force_N: [0.0, 3.5, 0.0]}
