@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 #: Version of the ``.npz`` layout written by ``TransitionDataset.save``.
-DATASET_FORMAT_VERSION = 1
+DATASET_FORMAT_VERSION = 2
 
 
 class TransitionArrays(NamedTuple):
@@ -136,8 +136,21 @@ class TransitionDataset:
         return self._concatenated("all")
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the dataset to ``path`` exactly (a compressed ``.npz``, float32)."""
+        """Write the dataset to ``path`` exactly (a compressed ``.npz``, float32).
+
+        An episode whose next states are its own states shifted by one (a trajectory, as
+        the stepping loop records) stores only its final state, which halves the file.
+        """
         everything = self.all_arrays()
+        contiguous = np.array(
+            [
+                np.array_equal(episode.next_states[:-1], episode.states[1:])
+                for episode in self._episodes
+            ],
+            dtype=bool,
+        )
+        explicit = [e.next_states for e, flag in zip(self._episodes, contiguous, strict=True)
+                    if not flag]
         with open(path, "wb") as file:
             np.savez_compressed(
                 file,
@@ -148,7 +161,14 @@ class TransitionDataset:
                 episode_lengths=np.array(self.episode_lengths, dtype=np.int64),
                 states=everything.states,
                 actions=everything.actions,
-                next_states=everything.next_states,
+                contiguous=contiguous,
+                final_states=np.array(
+                    [e.next_states[-1] for e in self._episodes], dtype=np.float32
+                ).reshape(-1, self.state_dim),
+                explicit_next_states=(
+                    np.concatenate(explicit) if explicit
+                    else np.zeros((0, self.state_dim), np.float32)
+                ),
             )
 
     @classmethod
@@ -169,12 +189,24 @@ class TransitionDataset:
             "episode_lengths",
             "states",
             "actions",
-            "next_states",
+            "contiguous",
+            "final_states",
+            "explicit_next_states",
         )
+        if int(contents.get("format_version", -1)) == 1:
+            required = (*required[:7], "next_states")
         missing = [name for name in required if name not in contents]
         if missing:
             raise ValueError(f"{path}: not a dataset file, missing {missing}")
-        version = int(contents["format_version"])
+        version = int(contents.get("format_version", -1))
+        if version == 1 and "next_states" in contents:  # every next state stored
+            lengths = contents["episode_lengths"]
+            contents |= {
+                "contiguous": np.zeros(len(lengths), dtype=bool),
+                "final_states": contents["next_states"][np.cumsum(lengths) - 1],
+                "explicit_next_states": contents["next_states"],
+            }
+            version = DATASET_FORMAT_VERSION
         if version != DATASET_FORMAT_VERSION:
             raise ValueError(
                 f"{path}: dataset format version {version}, this code reads "
@@ -190,17 +222,28 @@ class TransitionDataset:
             if (lengths < 1).any() or lengths.ndim != 1:
                 raise ValueError("episode lengths must be positive")
             total = int(lengths.sum())
-            for name in ("states", "actions", "next_states"):
+            for name in ("states", "actions"):
                 if contents[name].shape[0] != total:
                     raise ValueError(f"{name} has {contents[name].shape[0]} rows, expected {total}")
+            contiguous = contents["contiguous"].astype(bool)
+            if contiguous.shape != lengths.shape or len(contents["final_states"]) != len(lengths):
+                raise ValueError("per-episode entries do not match the episode count")
             boundaries = np.cumsum(lengths)[:-1]
-            for states, actions, next_states in zip(
+            explicit = contents["explicit_next_states"]
+            used = 0
+            for index, (states, actions) in enumerate(zip(
                 np.split(contents["states"], boundaries),
                 np.split(contents["actions"], boundaries),
-                np.split(contents["next_states"], boundaries),
                 strict=True,
-            ):
+            )):
+                if contiguous[index]:
+                    next_states = np.vstack([states[1:], contents["final_states"][index]])
+                else:
+                    next_states = explicit[used : used + len(states)]
+                    used += len(states)
                 dataset.add_episode(states, actions, next_states)
+            if used != len(explicit):
+                raise ValueError("explicit next states do not match the episodes")
         except ValueError as error:
             raise ValueError(f"{path}: inconsistent dataset file: {error}") from error
         return dataset
