@@ -145,13 +145,21 @@ class EpisodeTable:
         return {row["key"] for row in self.rows}
 
     def append(self, row: dict[str, Any]) -> None:
-        if self._columns is None:
-            self._columns = list(row)
-            with self.path.open("w", newline="") as file:
-                csv.DictWriter(file, fieldnames=self._columns).writeheader()
+        text_row = {k: str(v) if v is not None else "" for k, v in row.items()}
+        new_columns = [key for key in row if key not in (self._columns or [])]
+        if self._columns is None or new_columns:
+            # A column first seen now (e.g. velocity_rmse_mps): rewrite with the union.
+            self._columns = [*(self._columns or []), *new_columns]
+            previous = [{k: "" if v is None else str(v) for k, v in r.items()} for r in self.rows]
+            temporary = self.path.with_name(self.path.name + ".tmp")
+            with temporary.open("w", newline="") as file:
+                writer = csv.DictWriter(file, fieldnames=self._columns, restval="")
+                writer.writeheader()
+                writer.writerows(previous)
+            os.replace(temporary, self.path)
         with self.path.open("a", newline="") as file:
-            csv.DictWriter(file, fieldnames=self._columns, extrasaction="ignore").writerow(row)
-        self.rows.append(_parse_row({k: str(v) if v is not None else "" for k, v in row.items()}))
+            csv.DictWriter(file, fieldnames=self._columns, restval="").writerow(text_row)
+        self.rows.append(_parse_row(text_row))
 
 
 def _parse_row(row: dict[str, str]) -> dict[str, Any]:
@@ -199,10 +207,11 @@ def cell_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "distance_std_m": distance[1],
         "jerk_rms_mean": mean_std(row["desired_joint_jerk_rms"] for row in rows)[0],
     }
-    if rows and rows[0].get("velocity_rmse_mps") is not None:
-        summary["velocity_rmse_mean_mps"] = mean_std(r["velocity_rmse_mps"] for r in rows)[0]
-    if rows and rows[0].get("mpc_step_ms_median") is not None:
-        summary["mpc_step_ms_median"] = float(np.median([r["mpc_step_ms_median"] for r in rows]))
+    if any(row.get("velocity_rmse_mps") is not None for row in rows):
+        summary["velocity_rmse_mean_mps"] = mean_std(r.get("velocity_rmse_mps") for r in rows)[0]
+    step_times = [r["mpc_step_ms_median"] for r in rows if r.get("mpc_step_ms_median") is not None]
+    if step_times:
+        summary["mpc_step_ms_median"] = float(np.median(step_times))
     return summary
 
 
@@ -337,7 +346,7 @@ def _velocity_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[s
         cell = groups.get(("default expert", scenario))
         if not cell:
             continue
-        rmse = mean_std(r["velocity_rmse_mps"] for r in cell)
+        rmse = mean_std(r.get("velocity_rmse_mps") for r in cell)
         summary[scenario] = cell_summary(cell) | {"velocity_rmse_std_mps": rmse[1]}
         s = summary[scenario]
         lines.append(f"| {scenario} | {s['success_rate'] * 100:.0f} % | {rmse[0]:.3f} ± "
