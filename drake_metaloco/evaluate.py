@@ -84,7 +84,11 @@ def run_task(task: EpisodeTask, series_dir: str | None = None) -> dict[str, Any]
             "forward_velocity": log.observations[:, FORWARD_VELOCITY],
             "base_positions": log.base_positions,
         }
-        series |= {k: np.asarray(v) for k, v in log.extras.items() if not np.isscalar(v)}
+        series |= {
+            k: np.asarray(v)
+            for k, v in log.extras.items()
+            if isinstance(v, np.ndarray) and v.dtype.kind in "fiub"
+        }
         np.savez_compressed(Path(series_dir) / task.series_name, **series)
     return row
 
@@ -279,8 +283,9 @@ def _expert_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str
         if not cell:
             continue
         summary[condition] = cell_summary(cell)
-        lines.append(f"| {condition} | {format_cell(summary[condition])} | "
-                     f"{PAPER_EXPERT[condition]} |")
+        lines.append(
+            f"| {condition} | {format_cell(summary[condition])} | {PAPER_EXPERT[condition]} |"
+        )
     _bar_plot(summary, out / "distance_per_condition.png", "default expert, 10 s episodes")
     return "\n".join(lines), summary
 
@@ -288,18 +293,25 @@ def _expert_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str
 def _ablation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
     return [
         EpisodeTask(label, "default", controller, "default", s)
-        for label, controller in (("constrained", DEFAULT_EXPERT),
-                                  ("unconstrained", "expert:default_unconstrained"))
+        for label, controller in (
+            ("constrained", DEFAULT_EXPERT),
+            ("unconstrained", "expert:default_unconstrained"),
+        )
         for s in _seeds(seed, episodes)
     ]
 
 
 def _ablation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
     groups = group_rows(rows)
-    paper = {"constrained": ("3.16 ± 0.12 m", "2.4e3 ± 60"),
-             "unconstrained": ("1.64 ± 0.12 m", "1.3e4 ± 260")}
-    lines = ["| sampling | success | distance | paper distance | desired-joint jerk RMS (rad/s³) "
-             "| paper jerk |", "|---|---|---|---|---|---|"]
+    paper = {
+        "constrained": ("3.16 ± 0.12 m", "2.4e3 ± 60"),
+        "unconstrained": ("1.64 ± 0.12 m", "1.3e4 ± 260"),
+    }
+    lines = [
+        "| sampling | success | distance | paper distance | desired-joint jerk RMS (rad/s³) "
+        "| paper jerk |",
+        "|---|---|---|---|---|---|",
+    ]
     summary = {}
     for label in ("constrained", "unconstrained"):
         cell = groups.get((label, "default"))
@@ -316,13 +328,20 @@ def _ablation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[s
     if len(summary) == 2:
         a, b = (groups[(label, "default")] for label in ("constrained", "unconstrained"))
         p_distance = welch_p_value([r["distance_m"] for r in a], [r["distance_m"] for r in b])
-        p_jerk = welch_p_value([r["desired_joint_jerk_rms"] for r in a],
-                               [r["desired_joint_jerk_rms"] for r in b])
+        p_jerk = welch_p_value(
+            [r["desired_joint_jerk_rms"] for r in a], [r["desired_joint_jerk_rms"] for r in b]
+        )
         summary["p_value_distance"], summary["p_value_jerk"] = p_distance, p_jerk
-        lines.append(f"\nWelch t-test: distance p = {p_distance:.2g}, jerk p = {p_jerk:.2g} "
-                     "(paper: p ≤ 0.001 for both, 20 episodes).")
-    _bar_plot(summary, out / "distance_constrained_vs_unconstrained.png", "sampling ablation",
-              keys=("constrained", "unconstrained"))
+        lines.append(
+            f"\nWelch t-test: distance p = {p_distance:.2g}, jerk p = {p_jerk:.2g} "
+            "(paper: p ≤ 0.001 for both, 20 episodes)."
+        )
+    _bar_plot(
+        summary,
+        out / "distance_constrained_vs_unconstrained.png",
+        "sampling ablation",
+        keys=("constrained", "unconstrained"),
+    )
     return "\n".join(lines), summary
 
 
@@ -339,8 +358,10 @@ def _velocity_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
 
 def _velocity_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
     groups = group_rows(rows)
-    lines = ["| command | success | forward-velocity RMSE to the command (m/s) | distance |",
-             "|---|---|---|---|"]
+    lines = [
+        "| command | success | forward-velocity RMSE to the command (m/s) | distance |",
+        "|---|---|---|---|",
+    ]
     summary = {}
     for scenario in VELOCITY_SCENARIOS:
         cell = groups.get(("default expert", scenario))
@@ -349,10 +370,14 @@ def _velocity_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[s
         rmse = mean_std(r.get("velocity_rmse_mps") for r in cell)
         summary[scenario] = cell_summary(cell) | {"velocity_rmse_std_mps": rmse[1]}
         s = summary[scenario]
-        lines.append(f"| {scenario} | {s['success_rate'] * 100:.0f} % | {rmse[0]:.3f} ± "
-                     f"{rmse[1]:.3f} | {s['distance_mean_m']:.2f} ± {s['distance_std_m']:.2f} m |")
-    lines.append("\nThe paper shows the tracking as a plot (its Fig. 4), with no RMSE; the model "
-                 "was trained at 0.5 m/s only, as the paper's.")
+        lines.append(
+            f"| {scenario} | {s['success_rate'] * 100:.0f} % | {rmse[0]:.3f} ± "
+            f"{rmse[1]:.3f} | {s['distance_mean_m']:.2f} ± {s['distance_std_m']:.2f} m |"
+        )
+    lines.append(
+        "\nThe paper shows the tracking as a plot (its Fig. 4), with no RMSE; the model "
+        "was trained at 0.5 m/s only, as the paper's."
+    )
     _velocity_plot(rows, out)
     return "\n".join(lines), summary
 
@@ -369,8 +394,12 @@ def _velocity_plot(rows: list[dict[str, Any]], out: Path) -> None:
             series = np.load(path)
             if index == 0:
                 axis.plot(series["times_s"], series["commanded_velocity"], "k--", label="command")
-            axis.plot(series["times_s"], _smooth(series["forward_velocity"]), alpha=0.8,
-                      label=f"measured (seed {row['seed']}, 0.2 s mean)")
+            axis.plot(
+                series["times_s"],
+                _smooth(series["forward_velocity"]),
+                alpha=0.8,
+                label=f"measured (seed {row['seed']}, 0.2 s mean)",
+            )
         axis.set_title(scenario)
         axis.set_ylabel("forward velocity (m/s)")
         axis.grid(alpha=0.3)
@@ -394,19 +423,26 @@ def _task_fields(row: dict[str, Any]) -> dict[str, Any]:
     return fields
 
 
-PLANNER_EXPERTS = (("CEM (shipped)", DEFAULT_EXPERT),
-                   ("random shooting", "expert:default_random_shooting"))
+PLANNER_EXPERTS = (
+    ("CEM (shipped)", DEFAULT_EXPERT),
+    ("random shooting", "expert:default_random_shooting"),
+)
 
 
 def _planner_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
-    return [EpisodeTask(label, "default", controller, "default", s)
-            for label, controller in PLANNER_EXPERTS for s in _seeds(seed, episodes)]
+    return [
+        EpisodeTask(label, "default", controller, "default", s)
+        for label, controller in PLANNER_EXPERTS
+        for s in _seeds(seed, episodes)
+    ]
 
 
 def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
     groups = group_rows(rows)
-    lines = ["| planner (10 000 model rows per step) | success, distance | MPC step median |",
-             "|---|---|---|"]
+    lines = [
+        "| planner (10 000 model rows per step) | success, distance | MPC step median |",
+        "|---|---|---|",
+    ]
     summary = {}
     for label, _ in PLANNER_EXPERTS:
         cell = groups.get((label, "default"))
@@ -415,9 +451,317 @@ def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[st
         summary[label] = cell_summary(cell)
         step = summary[label].get("mpc_step_ms_median", math.nan)
         lines.append(f"| {label} | {format_cell(summary[label])} | {step:.1f} ms |")
-    _bar_plot(summary, out / "distance_per_planner.png", "planners at equal model budget",
-              keys=[label for label, _ in PLANNER_EXPERTS])
+    _bar_plot(
+        summary,
+        out / "distance_per_planner.png",
+        "planners at equal model budget",
+        keys=[label for label, _ in PLANNER_EXPERTS],
+    )
     return "\n".join(lines), summary
+
+
+TABLE1_CONDITIONS = ("default", "slippery", "lateral_force", "damaged_motor")
+META_FOUR = "meta:four_conditions"
+META_FRICTION = "meta:frictions"
+TABLE1_ROWS = (
+    ("default expert", "expert:default"),
+    ("slippery expert", "expert:slippery"),
+    ("lateral_force expert", "expert:lateral_force"),
+    ("damaged_motor expert", "expert:damaged_motor"),
+    ("meta-trained", META_FOUR),
+)
+PAPER_TABLE1 = {
+    "default expert": (
+        "100 %, 3.2 ± 0.2",
+        "20 %, 0.7 ± 0.7",
+        "40 %, 2.0 ± 1.0",
+        "100 %, 0.7 ± 0.2",
+    ),
+    "slippery expert": (
+        "30 %, 1.3 ± 0.5",
+        "90 %, 2.4 ± 0.4",
+        "10 %, 0.7 ± 0.4",
+        "100 %, 0.4 ± 0.1",
+    ),
+    "lateral_force expert": ("0 %", "0 %", "70 %, 2.3 ± 0.7", "90 %, 0.4 ± 0.1"),
+    "damaged_motor expert": (
+        "90 %, 0.5 ± 0.2",
+        "70 %, 0.3 ± 0.2",
+        "30 %, 0.6 ± 0.3",
+        "100 %, 2.5 ± 0.1",
+    ),
+    "meta-trained": ("70 %, 3.0 ± 0.6", "80 %, 2.4 ± 0.7", "40 %, 2.0 ± 1.3", "100 %, 2.7 ± 0.1"),
+}
+
+
+def _table1_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(
+            label, condition, controller, condition, s, keep_series=controller.startswith("meta:")
+        )
+        for label, controller in TABLE1_ROWS
+        for condition in TABLE1_CONDITIONS
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _table1_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    header = " | ".join(TABLE1_CONDITIONS)
+    lines = [
+        f"| model \\ condition | {header} | mean distance |",
+        "|---|" + "---|" * (len(TABLE1_CONDITIONS) + 1),
+    ]
+    summary: dict[str, Any] = {}
+    for label, _ in TABLE1_ROWS:
+        cells = []
+        for condition in TABLE1_CONDITIONS:
+            cell = groups.get((label, condition))
+            if cell:
+                summary.setdefault(label, {})[condition] = cell_summary(cell)
+                cells.append(format_cell(summary[label][condition]))
+            else:
+                cells.append("–")
+        distances = [c["distance_mean_m"] for c in summary.get(label, {}).values()]
+        mean = float(np.mean(distances)) if len(distances) == len(TABLE1_CONDITIONS) else math.nan
+        summary.setdefault(label, {})["mean_distance_m"] = mean
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {mean:.2f} m |")
+        lines.append("| *paper* | " + " | ".join(f"*{v}*" for v in PAPER_TABLE1[label]) + " | |")
+    _table1_plot(summary, out / "table1_distance.png")
+    return "\n".join(lines), summary
+
+
+def _table1_plot(summary: dict[str, Any], path: Path) -> None:
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(9, 4))
+    width = 0.8 / len(TABLE1_ROWS)
+    for index, (label, _) in enumerate(TABLE1_ROWS):
+        cells = summary.get(label, {})
+        means = [cells.get(c, {}).get("distance_mean_m", np.nan) for c in TABLE1_CONDITIONS]
+        stds = [cells.get(c, {}).get("distance_std_m", np.nan) for c in TABLE1_CONDITIONS]
+        positions = np.arange(len(TABLE1_CONDITIONS)) + (index - len(TABLE1_ROWS) / 2 + 0.5) * width
+        axis.bar(positions, means, width, yerr=stds, capsize=2, label=label)
+    axis.set_xticks(range(len(TABLE1_CONDITIONS)), TABLE1_CONDITIONS)
+    axis.set_ylabel("distance in 10 s (m)")
+    axis.legend(fontsize=7)
+    axis.grid(axis="y", alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def _sequence_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(label, "sequence", controller, "sequence", s, keep_series=True)
+        for label, controller in (("meta-trained", META_FOUR), ("default expert", DEFAULT_EXPERT))
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _sequence_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    paper = {"meta-trained": "5.1 ± 1.5 m", "default expert": "2.6 ± 0.8 m"}
+    lines = ["| model | success | distance in 20 s | paper |", "|---|---|---|---|"]
+    summary: dict[str, Any] = {}
+    for label in paper:
+        cell = groups.get((label, "sequence"))
+        if not cell:
+            continue
+        summary[label] = cell_summary(cell)
+        s = summary[label]
+        lines.append(
+            f"| {label} | {s['success_rate'] * 100:.0f} % | {s['distance_mean_m']:.2f} ± "
+            f"{s['distance_std_m']:.2f} m | {paper[label]} |"
+        )
+    if len(summary) == 2:
+        p = welch_p_value(
+            *([r["distance_m"] for r in groups[(label, "sequence")]] for label in paper)
+        )
+        summary["p_value_distance"] = p
+        lines.append(f"\nWelch t-test on distance: p = {p:.2g}.")
+    _likelihood_plot(
+        rows,
+        "meta-trained",
+        out / "sequence_condition_likelihoods.png",
+        "sequence: default → blocked hip (5 s) → slippery (10 s) → lateral force (15 s)",
+    )
+    return "\n".join(lines), summary
+
+
+FRICTION_ROWS = (
+    ("meta-trained (0.2, 0.4, 0.6)", META_FRICTION),
+    ("expert μ 0.2", "expert:slippery"),
+    ("expert μ 0.4", "expert:friction_0.4"),
+    ("expert μ 0.6", "expert:friction_0.6"),
+)
+
+
+def _decreasing_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(
+            label, "decreasing_friction", controller, "decreasing_friction", s, keep_series=True
+        )
+        for label, controller in FRICTION_ROWS
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _decreasing_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    meta_label = FRICTION_ROWS[0][0]
+    lines = ["| model | success | distance | Welch p vs meta |", "|---|---|---|---|"]
+    summary: dict[str, Any] = {}
+    meta_rows = groups.get((meta_label, "decreasing_friction"), [])
+    for label, _ in FRICTION_ROWS:
+        cell = groups.get((label, "decreasing_friction"))
+        if not cell:
+            continue
+        summary[label] = cell_summary(cell)
+        p = (
+            welch_p_value([r["distance_m"] for r in meta_rows], [r["distance_m"] for r in cell])
+            if label != meta_label
+            else math.nan
+        )
+        summary[label]["p_value_vs_meta"] = p
+        s = summary[label]
+        lines.append(
+            f"| {label} | {s['success_rate'] * 100:.0f} % | {s['distance_mean_m']:.2f} ± "
+            f"{s['distance_std_m']:.2f} m | {'' if label == meta_label else f'{p:.2g}'} |"
+        )
+    lines.append(
+        "\nPaper: meta 3.38 m vs experts 3.07 m (p < 0.05); condition estimate 0.6 "
+        "until ~4.5 s, 0.4 until ~7 s, then 0.2."
+    )
+    shares = _likelihood_plot(
+        rows,
+        meta_label,
+        out / "decreasing_friction_likelihoods.png",
+        "decreasing friction 0.8 → 0.1 over 10 s",
+    )
+    if shares:
+        summary["most_likely_condition_by_second"] = shares
+        lines.append(
+            "\nMost likely condition (meta-trained, majority over episodes) per second: "
+            + ", ".join(f"{t}–{t + 1} s: {name}" for t, name in shares.items())
+        )
+    return "\n".join(lines), summary
+
+
+SWEEP_FRICTIONS = tuple(round(0.1 + 0.05 * i, 2) for i in range(15))
+
+
+def _sweep_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(
+            label,
+            f"{mu:.2f}",
+            controller,
+            "default",
+            s,
+            scenario_text=f"friction: {{times_s: [0.0], values: [{mu}]}}",
+        )
+        for label, controller in FRICTION_ROWS
+        for mu in SWEEP_FRICTIONS
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _sweep_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    labels = [label for label, _ in FRICTION_ROWS]
+    lines = ["| μ | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    summary: dict[str, Any] = {}
+    for mu in SWEEP_FRICTIONS:
+        cells = []
+        for label in labels:
+            cell = groups.get((label, f"{mu:.2f}"))
+            if cell:
+                summary.setdefault(label, {})[f"{mu:.2f}"] = cell_summary(cell)
+                cells.append(format_cell(summary[label][f"{mu:.2f}"]))
+            else:
+                cells.append("–")
+        lines.append(f"| {mu:.2f} | " + " | ".join(cells) + " |")
+    for label in labels:
+        distances = [c["distance_mean_m"] for c in summary.get(label, {}).values()]
+        if distances:
+            summary[label]["mean_over_sweep_m"] = float(np.mean(distances))
+    lines.append(
+        "\nMean distance over the sweep: "
+        + ", ".join(
+            f"{label} {summary[label]['mean_over_sweep_m']:.2f} m"
+            for label in labels
+            if label in summary
+        )
+        + ". Paper: the meta-trained model beats each expert over the range."
+    )
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(7, 4))
+    for label in labels:
+        cells = summary.get(label, {})
+        mus = [mu for mu in SWEEP_FRICTIONS if f"{mu:.2f}" in cells]
+        means = np.array([cells[f"{mu:.2f}"]["distance_mean_m"] for mu in mus])
+        stds = np.array([cells[f"{mu:.2f}"]["distance_std_m"] for mu in mus])
+        axis.plot(mus, means, marker="o", label=label)
+        axis.fill_between(mus, means - stds, means + stds, alpha=0.15)
+    axis.set_xlabel("ground friction μ")
+    axis.set_ylabel("distance in 10 s (m)")
+    axis.legend(fontsize=8)
+    axis.grid(alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(out / "friction_sweep.png", dpi=110)
+    plt.close(figure)
+    return "\n".join(lines), summary
+
+
+def _likelihood_plot(rows, label: str, path: Path, title: str) -> dict[int, str]:
+    """Mean condition likelihoods over episodes against time; returns the majority per second."""
+    series = []
+    for row in rows:
+        if row["row"] != label:
+            continue
+        file = path.parent / SERIES_DIR / EpisodeTask(**_task_fields(row)).series_name
+        if file.is_file():
+            data = np.load(file, allow_pickle=False)
+            if "condition_likelihoods" in data:
+                series.append((data["condition_times_s"], data["condition_likelihoods"]))
+    if not series:
+        return {}
+    names = _condition_names_of(rows, label)
+    length = min(len(t) for t, _ in series)
+    times = series[0][0][:length]
+    likelihoods = np.mean([values[:length] for _, values in series], axis=0)
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(8, 3.5))
+    for index in range(likelihoods.shape[1]):
+        name = names[index] if index < len(names) else f"condition {index}"
+        axis.plot(times, _smooth(likelihoods[:, index], 5), label=name)
+    axis.set_xlabel("time (s)")
+    axis.set_ylabel("condition likelihood")
+    axis.set_title(title, fontsize=9)
+    axis.legend(fontsize=7)
+    axis.grid(alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    majority = {}
+    for second in range(int(times[-1]) + 1):
+        window = (times >= second) & (times < second + 1)
+        if window.any():
+            index = int(np.argmax(likelihoods[window].mean(axis=0)))
+            majority[second] = names[index] if index < len(names) else str(index)
+    return majority
+
+
+def _condition_names_of(rows, label: str) -> list[str]:
+    from drake_metaloco.controllers.meta_adapter import resolve_meta_model
+
+    controller = next(row["controller"] for row in rows if row["row"] == label)
+    try:
+        directory = resolve_meta_model(controller.removeprefix("meta:"))
+        settings = json.loads((directory / "meta.json").read_text())
+        return [Path(p).name for p in settings["provenance"]["experts"]]
+    except (FileNotFoundError, KeyError, ValueError):
+        return []
 
 
 def _pyplot():
@@ -439,8 +783,14 @@ def _bar_plot(summary: dict[str, Any], path: Path, title: str, keys=None) -> Non
     stds = [summary[k]["distance_std_m"] for k in keys]
     axis.bar(range(len(keys)), means, yerr=stds, capsize=4, color="tab:blue", alpha=0.8)
     for index, key in enumerate(keys):
-        axis.text(index, 0.05, f"{summary[key]['success_rate'] * 100:.0f} %", ha="center",
-                  color="white", fontsize=8)
+        axis.text(
+            index,
+            0.05,
+            f"{summary[key]['success_rate'] * 100:.0f} %",
+            ha="center",
+            color="white",
+            fontsize=8,
+        )
     axis.set_xticks(range(len(keys)), keys, rotation=20, ha="right")
     axis.set_ylabel("distance in 10 s (m)")
     axis.set_title(title)
@@ -453,15 +803,65 @@ def _bar_plot(summary: dict[str, Any], path: Path, title: str, keys=None) -> Non
 STUDIES: dict[str, Study] = {
     study.name: study
     for study in [
-        Study("expert", "the default expert in default, amputation, damaged_motor, push, "
-              "slippery and lateral_force", 10, _expert_tasks, _expert_report,
-              records_evaluation_of=(DEFAULT_EXPERT,)),
-        Study("sampling_ablation", "constrained vs unconstrained action sampling (experts "
-              "trained each way, same model budget)", 20, _ablation_tasks, _ablation_report),
-        Study("velocity_tracking", "the 0.5 m/s expert following varying and random commands",
-              10, _velocity_tasks, _velocity_report),
-        Study("planners", "CEM vs random shooting experts at equal model evaluations per step",
-              10, _planner_tasks, _planner_report),
+        Study(
+            "expert",
+            "the default expert in default, amputation, damaged_motor, push, "
+            "slippery and lateral_force",
+            10,
+            _expert_tasks,
+            _expert_report,
+            records_evaluation_of=(DEFAULT_EXPERT,),
+        ),
+        Study(
+            "sampling_ablation",
+            "constrained vs unconstrained action sampling (experts "
+            "trained each way, same model budget)",
+            20,
+            _ablation_tasks,
+            _ablation_report,
+        ),
+        Study(
+            "velocity_tracking",
+            "the 0.5 m/s expert following varying and random commands",
+            10,
+            _velocity_tasks,
+            _velocity_report,
+        ),
+        Study(
+            "planners",
+            "CEM vs random shooting experts at equal model evaluations per step",
+            10,
+            _planner_tasks,
+            _planner_report,
+        ),
+        Study(
+            "table1",
+            "Table I: four experts and the meta-trained model in four conditions",
+            10,
+            _table1_tasks,
+            _table1_report,
+        ),
+        Study(
+            "sequence",
+            "the 20 s sequence: meta-trained vs the default expert",
+            20,
+            _sequence_tasks,
+            _sequence_report,
+        ),
+        Study(
+            "decreasing_friction",
+            "friction 0.8 → 0.1 over 10 s: the friction meta-model vs the three friction experts",
+            20,
+            _decreasing_tasks,
+            _decreasing_report,
+        ),
+        Study(
+            "friction_sweep",
+            "fixed friction 0.1 to 0.8 in 0.05 steps: the friction meta-model vs the three experts",
+            3,
+            _sweep_tasks,
+            _sweep_report,
+        ),
     ]
 }
 
@@ -495,13 +895,16 @@ def evaluate(
     out = out or Path("results") / study_name
     (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
     table = EpisodeTable(out / "episodes.csv")
-    all_tasks = [dataclasses.replace(task, duration_s=duration_s or task.duration_s)
-                 for task in study.tasks(episodes, seed)]
+    all_tasks = [
+        dataclasses.replace(task, duration_s=duration_s or task.duration_s)
+        for task in study.tasks(episodes, seed)
+    ]
     tasks = [task for task in all_tasks if task.key not in table.done_keys]
     _check_controllers({task.controller for task in tasks})
     start = time.perf_counter()
-    run_tasks(tasks, workers=workers, series_dir=out / SERIES_DIR, done=table.append,
-              progress=progress)
+    run_tasks(
+        tasks, workers=workers, series_dir=out / SERIES_DIR, done=table.append, progress=progress
+    )
     wall_time = time.perf_counter() - start
     wanted = {task.key for task in all_tasks}
     rows = [row for row in table.rows if row["key"] in wanted]
@@ -519,8 +922,10 @@ def evaluate(
     (out / "report.md").write_text(report)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     if duration_s is None:
-        command = (f"python -m drake_metaloco.evaluate --study {study_name} --episodes "
-                   f"{episodes} --seed {seed}")
+        command = (
+            f"python -m drake_metaloco.evaluate --study {study_name} --episodes "
+            f"{episodes} --seed {seed}"
+        )
         for controller in study.records_evaluation_of:
             record_evaluation(controller, command, summary)
     return summary
@@ -578,8 +983,14 @@ def main(argv: list[str] | None = None) -> int:
     if not args.study:
         parser.error("--study is required (or --list)")
     try:
-        evaluate(args.study, episodes=args.episodes, seed=args.seed, out=args.out,
-                 workers=args.workers, duration_s=args.duration)
+        evaluate(
+            args.study,
+            episodes=args.episodes,
+            seed=args.seed,
+            out=args.out,
+            workers=args.workers,
+            duration_s=args.duration,
+        )
     except (EvaluationError, ScenarioError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
