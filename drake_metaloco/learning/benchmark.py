@@ -6,7 +6,9 @@ For each planner the baseline is the same number of forward passes of the same b
 through a plain ``nn.Sequential`` of the model's layers on ready-made inputs: what the
 model evaluations alone cost. The difference is the planner's overhead (sampling,
 projection, reward, bookkeeping). Measurements are interleaved, so a busy machine slows
-planner and baseline alike; medians are reported.
+planner and baseline alike; medians are reported. The process's CPU time per call is
+reported too: with one thread it is what the wall time would be on an idle machine, which
+helps on a shared one.
 """
 
 from __future__ import annotations
@@ -63,19 +65,23 @@ def measure(threads: int, repeats: int) -> list[dict[str, float | str | int]]:
                     network(inputs)
 
         calls[f"{name} baseline"] = bare
-    times: dict[str, list[float]] = {key: [] for key in calls}
+    wall: dict[str, list[float]] = {key: [] for key in calls}
+    cpu: dict[str, list[float]] = {key: [] for key in calls}
     for _ in range(3):  # warm up
         for call in calls.values():
             call()
     for _ in range(repeats):
         for key, call in calls.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             call()
-            times[key].append(time.perf_counter() - start)
+            wall[key].append(time.perf_counter() - start)
+            cpu[key].append(time.process_time() - start_cpu)
     results = []
     for name, _options, (passes, rows) in CASES:
-        step = statistics.median(times[name]) * 1e3
-        baseline = statistics.median(times[f"{name} baseline"]) * 1e3
+        step = statistics.median(wall[name]) * 1e3
+        baseline = statistics.median(wall[f"{name} baseline"]) * 1e3
+        step_cpu = statistics.median(cpu[name]) * 1e3
+        baseline_cpu = statistics.median(cpu[f"{name} baseline"]) * 1e3
         results.append(
             {
                 "planner": name,
@@ -84,6 +90,9 @@ def measure(threads: int, repeats: int) -> list[dict[str, float | str | int]]:
                 "step_ms": step,
                 "baseline_ms": baseline,
                 "overhead_percent": 100.0 * (step / baseline - 1.0),
+                "step_cpu_ms": step_cpu,
+                "baseline_cpu_ms": baseline_cpu,
+                "cpu_overhead_percent": 100.0 * (step_cpu / baseline_cpu - 1.0),
             }
         )
     return results
@@ -94,12 +103,17 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--repeats", type=int, default=40)
     arguments = parser.parse_args()
-    print(f"{'planner':16s} {'threads':>7s} {'rows':>6s} {'step ms':>8s} {'bare ms':>8s} overhead")
+    print(
+        f"{'planner':16s} {'threads':>7s} {'rows':>6s} {'step ms':>8s} {'bare ms':>8s} "
+        f"{'overhead':>8s} {'step cpu':>9s} {'bare cpu':>9s} {'overhead':>8s}"
+    )
     for threads in arguments.threads:
         for row in measure(threads, arguments.repeats):
             print(
                 f"{row['planner']:16s} {row['threads']:7d} {row['model_rows']:6d} "
-                f"{row['step_ms']:8.2f} {row['baseline_ms']:8.2f} {row['overhead_percent']:7.0f} %"
+                f"{row['step_ms']:8.2f} {row['baseline_ms']:8.2f} "
+                f"{row['overhead_percent']:7.0f}% {row['step_cpu_ms']:9.2f} "
+                f"{row['baseline_cpu_ms']:9.2f} {row['cpu_overhead_percent']:7.0f}%"
             )
 
 

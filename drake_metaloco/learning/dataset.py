@@ -149,8 +149,9 @@ class TransitionDataset:
             ],
             dtype=bool,
         )
-        explicit = [e.next_states for e, flag in zip(self._episodes, contiguous, strict=True)
-                    if not flag]
+        explicit = [
+            e.next_states for e, flag in zip(self._episodes, contiguous, strict=True) if not flag
+        ]
         with open(path, "wb") as file:
             np.savez_compressed(
                 file,
@@ -166,7 +167,8 @@ class TransitionDataset:
                     [e.next_states[-1] for e in self._episodes], dtype=np.float32
                 ).reshape(-1, self.state_dim),
                 explicit_next_states=(
-                    np.concatenate(explicit) if explicit
+                    np.concatenate(explicit)
+                    if explicit
                     else np.zeros((0, self.state_dim), np.float32)
                 ),
             )
@@ -231,11 +233,13 @@ class TransitionDataset:
             boundaries = np.cumsum(lengths)[:-1]
             explicit = contents["explicit_next_states"]
             used = 0
-            for index, (states, actions) in enumerate(zip(
-                np.split(contents["states"], boundaries),
-                np.split(contents["actions"], boundaries),
-                strict=True,
-            )):
+            for index, (states, actions) in enumerate(
+                zip(
+                    np.split(contents["states"], boundaries),
+                    np.split(contents["actions"], boundaries),
+                    strict=True,
+                )
+            ):
                 if contiguous[index]:
                     next_states = np.vstack([states[1:], contents["final_states"][index]])
                 else:

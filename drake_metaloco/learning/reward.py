@@ -123,7 +123,9 @@ class WalkingReward:
         errors[..., 0].sub_(commanded_velocity)
         squared = errors.mul_(inverse_scales).square_()
         upright = (squared[..., 2:4] <= squared_tilt_limits).all(dim=-1)
-        reward = squared.neg_().exp_() @ weights
+        # exp(-80) ~ 2e-35 is as good as 0 here, and beyond it exp's results turn denormal,
+        # which made the reward of a badly predicted batch ~50x slower.
+        reward = squared.clamp_(max=80.0).neg_().exp_() @ weights
         return reward, upright
 
     def fallen(self, states: Tensor) -> Tensor:
