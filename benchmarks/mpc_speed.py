@@ -60,13 +60,20 @@ def main() -> None:
     print(f"expert {directory}, torch {torch.__version__}, {args.threads} thread(s)")
     configurations = [(f"shipped: {shipped.planner} {rows_budget}", shipped, 60)]
     for population, horizon, steps in [(1000, 10, 60), (2000, 15, 30), (10_000, 25, 8)]:
-        config = MpcConfig(**(shipped.to_dict() | {
-            "planner": "random_shooting",
-            "planner_options": {"num_sequences": population, "horizon": horizon},
-        }))
+        config = MpcConfig(
+            **(
+                shipped.to_dict()
+                | {
+                    "planner": "random_shooting",
+                    "planner_options": {"num_sequences": population, "horizon": horizon},
+                }
+            )
+        )
         configurations.append((f"random shooting {population} x {horizon}", config, steps))
-    print(f"{'configuration':58s} {'rows/step':>10s} {'MPC step':>10s} {'bare MLP':>10s} "
-          f"{'ratio':>6s}")
+    print(
+        f"{'configuration':58s} {'rows/step':>10s} {'MPC step':>10s} {'bare MLP':>10s} "
+        f"{'ratio':>6s}"
+    )
     for label, config, steps in configurations:
         controller = MpcController(model, config)
         evaluations = controller.model_evaluations_per_step
@@ -87,9 +94,11 @@ def main() -> None:
         mpc = [r for r in rows if r["controller"] == "mpc"]
         per_episode = [float(r["episode_wall_time_s"]) for r in mpc]
         total = float(rows[-1]["total_wall_time_s"])
-        print(f"training: {len(rows)} episodes ({len(mpc)} MPC), {total / 60:.1f} min in all; "
-              f"MPC episode median {statistics.median(per_episode):.1f} s, "
-              f"last 10 mean {statistics.mean(per_episode[-10:]):.1f} s")
+        print(
+            f"training: {len(rows)} episodes ({len(mpc)} MPC), {total / 60:.1f} min in all; "
+            f"MPC episode median {statistics.median(per_episode):.1f} s, "
+            f"last 10 mean {statistics.mean(per_episode[-10:]):.1f} s"
+        )
 
 
 if __name__ == "__main__":

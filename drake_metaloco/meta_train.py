@@ -69,8 +69,13 @@ def run_meta_training(
     datasets, directories = load_expert_datasets(experts)
     _, mpc_config = load_expert(directories[0])  # the planner the experts walked with
     out.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(total=config.outer_iterations, disable=not progress, desc="reptile",
-               unit="iteration", file=sys.stderr)
+    bar = tqdm(
+        total=config.outer_iterations,
+        disable=not progress,
+        desc="reptile",
+        unit="iteration",
+        file=sys.stderr,
+    )
     log_rows: list[dict[str, Any]] = []
 
     def report(iteration: int, info) -> None:
@@ -86,7 +91,8 @@ def run_meta_training(
     bar.n = config.outer_iterations
     bar.close()
     provenance = {
-        "command": "python -m drake_metaloco.meta_train --experts " + " ".join(experts)
+        "command": "python -m drake_metaloco.meta_train --experts "
+        + " ".join(experts)
         + f" --iterations {config.outer_iterations} --seed {config.seed} --out {out}",
         "git_commit": git_commit(),
         "wall_time_s": round(wall_time, 1),
@@ -94,7 +100,8 @@ def run_meta_training(
         "transitions": {name: len(d) for name, d in zip(experts, datasets, strict=True)},
         "reptile": dataclasses.asdict(config),
         "evaluation": {
-            key: value for key, value in meta_model.metadata.get("meta_training", {}).items()
+            key: value
+            for key, value in meta_model.metadata.get("meta_training", {}).items()
             if key not in ("config", "loss_history")
         },
     }
@@ -118,8 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--experts", nargs="+", required=True,
-                        help="shipped expert names or expert directories, one per condition")
+    parser.add_argument(
+        "--experts",
+        nargs="+",
+        required=True,
+        help="shipped expert names or expert directories, one per condition",
+    )
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--iterations", type=int, default=5000, help="outer iterations")
     parser.add_argument("--inner-steps", type=int, default=10)
@@ -129,14 +140,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     try:
-        config = ReptileConfig(outer_iterations=args.iterations, inner_steps=args.inner_steps,
-                               latent_dim=args.latent_dim, seed=args.seed)
+        config = ReptileConfig(
+            outer_iterations=args.iterations,
+            inner_steps=args.inner_steps,
+            latent_dim=args.latent_dim,
+            seed=args.seed,
+        )
         provenance = run_meta_training(args.experts, args.out, config)
     except (MetaTrainingError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    print(f"meta-trained on {', '.join(args.experts)} in {provenance['wall_time_s']:.0f} s; "
-          f"wrote {args.out / META_MODEL_FILE}")
+    print(
+        f"meta-trained on {', '.join(args.experts)} in {provenance['wall_time_s']:.0f} s; "
+        f"wrote {args.out / META_MODEL_FILE}"
+    )
     return 0
 
 

@@ -36,7 +36,11 @@ from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeLog, EpisodeRunner, episode_metrics
 from drake_metaloco.learning.agent import MpcConfig, make_reward
 from drake_metaloco.learning.dataset import TransitionDataset
-from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig, fit_forward_model
+from drake_metaloco.learning.forward_model import (
+    ForwardModel,
+    ForwardModelConfig,
+    fit_forward_model,
+)
 from drake_metaloco.observation import OBSERVATION_SIZE
 from drake_metaloco.scenario import ScenarioError, load_scenario
 
@@ -46,9 +50,21 @@ LOG_FILE = "training_log.csv"
 DATASET_FILE = "dataset.npz"
 CURVE_FILE = "learning_curve.png"
 LOG_COLUMNS = (
-    "episode", "controller", "seed", "duration_s", "distance_m", "fell", "fell_at_s",
-    "reward", "train_loss", "heldout_loss", "transitions", "mpc_step_ms_median",
-    "train_time_s", "episode_wall_time_s", "total_wall_time_s",
+    "episode",
+    "controller",
+    "seed",
+    "duration_s",
+    "distance_m",
+    "fell",
+    "fell_at_s",
+    "reward",
+    "train_loss",
+    "heldout_loss",
+    "transitions",
+    "mpc_step_ms_median",
+    "train_time_s",
+    "episode_wall_time_s",
+    "total_wall_time_s",
 )
 
 PLANNER_BUDGETS = {  # equal model evaluations per step: 10 000 rows
@@ -113,7 +129,10 @@ def default_mpc_config(
 def git_commit() -> str:
     try:
         return subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
             cwd=Path(__file__).parent,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
@@ -174,8 +193,11 @@ class Trainer:
             # Statistics of all data so far; the weights are retrained right after.
             self.model.set_normalization(self.dataset, overwrite=True)
             losses = fit_forward_model(
-                self.model, self.dataset, epochs=self.config.epochs_per_episode,
-                batch_size=self.config.batch_size, generator=self.generator,
+                self.model,
+                self.dataset,
+                epochs=self.config.epochs_per_episode,
+                batch_size=self.config.batch_size,
+                generator=self.generator,
                 optimizer=self.optimizer,
             )
             train_time = time.perf_counter() - train_start
@@ -185,14 +207,20 @@ class Trainer:
         metrics = episode_metrics(log)
         self.elapsed_s += time.perf_counter() - start
         row = {
-            "episode": episode, "controller": controller, "seed": seed,
-            "duration_s": metrics["duration_s"], "distance_m": metrics["distance_m"],
-            "fell": metrics["fell"], "fell_at_s": metrics["fell_at_s"],
+            "episode": episode,
+            "controller": controller,
+            "seed": seed,
+            "duration_s": metrics["duration_s"],
+            "distance_m": metrics["distance_m"],
+            "fell": metrics["fell"],
+            "fell_at_s": metrics["fell_at_s"],
             "reward": episode_reward(log, self.config.mpc),
-            "train_loss": losses["train_loss"], "heldout_loss": losses["heldout_loss"],
+            "train_loss": losses["train_loss"],
+            "heldout_loss": losses["heldout_loss"],
             "transitions": len(self.dataset),
             "mpc_step_ms_median": metrics.get("mpc_step_ms_median"),
-            "train_time_s": train_time, "episode_wall_time_s": time.perf_counter() - start,
+            "train_time_s": train_time,
+            "episode_wall_time_s": time.perf_counter() - start,
             "total_wall_time_s": self.elapsed_s,
         }
         self.rows.append(row)
@@ -241,7 +269,9 @@ class Trainer:
             self.generator.set_state(checkpoint["generator"])
             self.dataset = TransitionDataset.load(self.out / DATASET_FILE)
         except (RuntimeError, ValueError, KeyError) as error:
-            raise TrainingError(f"checkpoint in {self.out} does not fit this model: {error}") from None
+            raise TrainingError(
+                f"checkpoint in {self.out} does not fit this model: {error}"
+            ) from None
         if self.dataset.num_episodes != checkpoint["dataset_episodes"]:
             raise TrainingError(f"{self.out / DATASET_FILE} does not match {path}")
         self.rows = list(checkpoint["rows"])
@@ -267,9 +297,8 @@ class Trainer:
         expert = {
             "mpc": self.config.mpc.to_dict(),
             "training": {
-                "command": "python -m drake_metaloco.train " + " ".join(
-                    f"{flag} {value}" for flag, value in self._command_flags().items()
-                ),
+                "command": "python -m drake_metaloco.train "
+                + " ".join(f"{flag} {value}" for flag, value in self._command_flags().items()),
                 "config": self.config.to_dict(),
                 "git_commit": self.git_commits[0],
                 "git_commits_of_resumed_parts": self.git_commits[1:],
@@ -290,9 +319,11 @@ class Trainer:
 
     def _command_flags(self) -> dict[str, Any]:
         return {
-            "--condition": self.config.condition, "--episodes": self.config.episodes,
+            "--condition": self.config.condition,
+            "--episodes": self.config.episodes,
             "--random-episodes": self.config.random_episodes,
-            "--episode-duration": self.config.episode_duration_s, "--seed": self.config.seed,
+            "--episode-duration": self.config.episode_duration_s,
+            "--seed": self.config.seed,
             "--epochs": self.config.epochs_per_episode,
             "--planner": self.config.mpc.planner,
             "--reward": "'" + json.dumps(self.config.mpc.reward_options) + "'",
@@ -307,8 +338,12 @@ class Trainer:
 
         episodes = [row["episode"] for row in self.rows]
         figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-        colors = ["tab:gray" if row["controller"] == "random" else
-                  ("tab:red" if row["fell"] else "tab:blue") for row in self.rows]
+        colors = [
+            "tab:gray"
+            if row["controller"] == "random"
+            else ("tab:red" if row["fell"] else "tab:blue")
+            for row in self.rows
+        ]
         top.scatter(episodes, [row["distance_m"] for row in self.rows], c=colors, s=12)
         top.set_ylabel("distance in 10 s (m)")
         top.set_title(f"{self.config.condition}: grey random, blue MPC, red fell")
@@ -341,7 +376,9 @@ def _atomic_torch_save(value: Any, path: Path) -> None:
     os.replace(temporary, path)
 
 
-def train(config: TrainingConfig, out: Path, *, resume: bool = False, progress: bool = True) -> Trainer:
+def train(
+    config: TrainingConfig, out: Path, *, resume: bool = False, progress: bool = True
+) -> Trainer:
     """Runs (or resumes) a training run in `out`; returns the trainer at the end."""
     out.mkdir(parents=True, exist_ok=True)
     config_path = out / CONFIG_FILE
@@ -355,15 +392,21 @@ def train(config: TrainingConfig, out: Path, *, resume: bool = False, progress: 
     if resume:
         trainer.load_checkpoint()
     bar = tqdm(
-        total=trainer.total_episodes, initial=trainer.next_episode, disable=not progress,
-        desc=f"train {config.condition}", unit="episode", file=sys.stderr,
+        total=trainer.total_episodes,
+        initial=trainer.next_episode,
+        disable=not progress,
+        desc=f"train {config.condition}",
+        unit="episode",
+        file=sys.stderr,
     )
     while trainer.next_episode < trainer.total_episodes:
         row = trainer.run_episode()
         trainer.save_checkpoint()
         bar.update(1)
         bar.set_postfix(
-            kind=row["controller"], distance=f"{row['distance_m']:.2f}", fell=row["fell"],
+            kind=row["controller"],
+            distance=f"{row['distance_m']:.2f}",
+            fell=row["fell"],
             heldout=f"{row['heldout_loss']:.3g}",
         )
         if trainer.next_episode % 5 == 0 or trainer.next_episode == trainer.total_episodes:
@@ -383,10 +426,17 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--episode-duration", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--planner", default="cem", help=", ".join(PLANNER_BUDGETS))
-    parser.add_argument("--unconstrained", action="store_true",
-                        help="sample uniformly in the action box (the paper's ablation)")
-    parser.add_argument("--reward", type=json.loads, default=None,
-                        help='reward weights and scales as JSON, e.g. \'{"velocity_scale": 0.35}\'')
+    parser.add_argument(
+        "--unconstrained",
+        action="store_true",
+        help="sample uniformly in the action box (the paper's ablation)",
+    )
+    parser.add_argument(
+        "--reward",
+        type=json.loads,
+        default=None,
+        help="reward weights and scales as JSON, e.g. '{\"velocity_scale\": 0.35}'",
+    )
     parser.add_argument("--epochs", type=int, default=5, help="epochs after each episode")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -405,9 +455,12 @@ def main(argv: list[str] | None = None) -> int:
                 raise TrainingError("need --episodes >= 0 and --random-episodes >= 1")
             load_scenario(args.condition)  # validates the name
             config = TrainingConfig(
-                condition=args.condition, episodes=args.episodes,
-                random_episodes=args.random_episodes, episode_duration_s=args.episode_duration,
-                seed=args.seed, epochs_per_episode=args.epochs,
+                condition=args.condition,
+                episodes=args.episodes,
+                random_episodes=args.random_episodes,
+                episode_duration_s=args.episode_duration,
+                seed=args.seed,
+                epochs_per_episode=args.epochs,
                 mpc=default_mpc_config(
                     args.planner, constrained=not args.unconstrained, reward_options=args.reward
                 ),
@@ -417,12 +470,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     mpc_rows = [row for row in trainer.rows if row["controller"] == "mpc"][-10:]
-    print(f"{trainer.next_episode} episodes in {trainer.elapsed_s / 60:.1f} min; expert in "
-          f"{args.out}")
+    print(
+        f"{trainer.next_episode} episodes in {trainer.elapsed_s / 60:.1f} min; expert in {args.out}"
+    )
     if mpc_rows:
-        print(f"last {len(mpc_rows)} MPC episodes: distance "
-              f"{np.mean([r['distance_m'] for r in mpc_rows]):.2f} m, "
-              f"{sum(bool(r['fell']) for r in mpc_rows)} falls")
+        print(
+            f"last {len(mpc_rows)} MPC episodes: distance "
+            f"{np.mean([r['distance_m'] for r in mpc_rows]):.2f} m, "
+            f"{sum(bool(r['fell']) for r in mpc_rows)} falls"
+        )
     return 0
 
 

@@ -20,8 +20,10 @@ def test_welch_p_value_and_summary():
     same = evaluation.welch_p_value(rng.normal(0, 1, 50), rng.normal(0, 1, 50))
     different = evaluation.welch_p_value(rng.normal(0, 1, 50), rng.normal(2, 1, 50))
     assert same > 0.01 and different < 1e-6
-    rows = [{"distance_m": d, "fell": f, "desired_joint_jerk_rms": 1.0}
-            for d, f in [(3.0, False), (1.0, True), (2.0, False)]]
+    rows = [
+        {"distance_m": d, "fell": f, "desired_joint_jerk_rms": 1.0}
+        for d, f in [(3.0, False), (1.0, True), (2.0, False)]
+    ]
     summary = evaluation.cell_summary(rows)
     assert summary["success_rate"] == pytest.approx(2 / 3)
     assert summary["distance_mean_m"] == pytest.approx(2.0)
@@ -31,19 +33,22 @@ def test_welch_p_value_and_summary():
 @needs_default_expert
 def test_a_study_writes_its_report_and_skips_done_episodes(tmp_path):
     out = tmp_path / "velocity"
-    summary = evaluation.evaluate("velocity_tracking", episodes=2, out=out, workers=1,
-                                  duration_s=0.3, progress=False)
+    summary = evaluation.evaluate(
+        "velocity_tracking", episodes=2, out=out, workers=1, duration_s=0.3, progress=False
+    )
     assert summary["episodes_run_this_run"] == 4
     with (out / "episodes.csv").open() as file:
         rows = list(csv.DictReader(file))
     assert len(rows) == 4 and {r["column"] for r in rows} == set(evaluation.VELOCITY_SCENARIOS)
     assert "| varying_velocity |" in (out / "report.md").read_text()
     assert (out / "velocity_tracking.png").is_file()
-    again = evaluation.evaluate("velocity_tracking", episodes=2, out=out, workers=1,
-                                duration_s=0.3, progress=False)
+    again = evaluation.evaluate(
+        "velocity_tracking", episodes=2, out=out, workers=1, duration_s=0.3, progress=False
+    )
     assert again["episodes_run_this_run"] == 0
-    more = evaluation.evaluate("velocity_tracking", episodes=3, out=out, workers=1,
-                               duration_s=0.3, progress=False)
+    more = evaluation.evaluate(
+        "velocity_tracking", episodes=3, out=out, workers=1, duration_s=0.3, progress=False
+    )
     assert more["episodes_run_this_run"] == 2
 
 
@@ -61,10 +66,20 @@ def test_worker_processes_give_the_same_episodes_as_one_process(tmp_path):
 
 
 def test_unknown_study_exits_2(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "drake_metaloco.evaluate", "--study", "moon"],
-                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "drake_metaloco.evaluate", "--study", "moon"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2 and "valid studies: " in result.stderr
     assert "Traceback" not in result.stderr
-    listed = subprocess.run([sys.executable, "-m", "drake_metaloco.evaluate", "--list"],
-                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    listed = subprocess.run(
+        [sys.executable, "-m", "drake_metaloco.evaluate", "--list"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert [line.split()[0] for line in listed.stdout.splitlines()] == list(evaluation.STUDIES)

@@ -9,8 +9,8 @@ from drake_metaloco.controllers import ControllerError, make_controller
 from drake_metaloco.controllers.meta_adapter import MetaController
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
-from drake_metaloco.meta_train import MetaTrainingError, run_meta_training
 from drake_metaloco.learning.reptile import ReptileConfig
+from drake_metaloco.meta_train import MetaTrainingError, run_meta_training
 from drake_metaloco.scenario import load_scenario
 from drake_metaloco.train import TrainingConfig, default_mpc_config, train
 
@@ -23,9 +23,15 @@ def tiny_experts(tmp_path_factory):
     """Two tiny experts (default and slippery) trained by the training code."""
     root = tmp_path_factory.mktemp("experts")
     for condition in ("default", "slippery"):
-        config = TrainingConfig(condition=condition, episodes=1, random_episodes=2,
-                                episode_duration_s=0.4, epochs_per_episode=1, batch_size=32,
-                                mpc=TINY_MPC)
+        config = TrainingConfig(
+            condition=condition,
+            episodes=1,
+            random_episodes=2,
+            episode_duration_s=0.4,
+            epochs_per_episode=1,
+            batch_size=32,
+            mpc=TINY_MPC,
+        )
         train(config, root / condition, progress=False)
     return root
 
@@ -33,9 +39,12 @@ def tiny_experts(tmp_path_factory):
 @pytest.fixture(scope="module")
 def tiny_meta_model(tiny_experts, tmp_path_factory):
     out = tmp_path_factory.mktemp("meta") / "two"
-    run_meta_training([str(tiny_experts / "default"), str(tiny_experts / "slippery")], out,
-                      ReptileConfig(outer_iterations=20, inner_steps=2, inner_batch_size=32,
-                                    log_every=5), progress=False)
+    run_meta_training(
+        [str(tiny_experts / "default"), str(tiny_experts / "slippery")],
+        out,
+        ReptileConfig(outer_iterations=20, inner_steps=2, inner_batch_size=32, log_every=5),
+        progress=False,
+    )
     return out
 
 
@@ -77,8 +86,9 @@ def test_meta_episode_depends_only_on_its_seed(tiny_meta_model):
     runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller))
     first, again = (runner.run(duration_s=0.16, seed=2) for _ in range(2))
     assert np.array_equal(first.actions, again.actions)
-    assert np.array_equal(first.extras["condition_likelihoods"],
-                          again.extras["condition_likelihoods"])
+    assert np.array_equal(
+        first.extras["condition_likelihoods"], again.extras["condition_likelihoods"]
+    )
 
 
 def test_unknown_meta_model_names_the_choices():

@@ -22,8 +22,15 @@ TINY_MPC.planner_options = {"population": 20, "iterations": 2, "horizon": 3}
 
 
 def tiny_config(**overrides) -> TrainingConfig:
-    values = dict(condition="default", episodes=2, random_episodes=2, episode_duration_s=0.3,
-                  epochs_per_episode=1, batch_size=64, mpc=TINY_MPC)
+    values = dict(
+        condition="default",
+        episodes=2,
+        random_episodes=2,
+        episode_duration_s=0.3,
+        epochs_per_episode=1,
+        batch_size=64,
+        mpc=TINY_MPC,
+    )
     return TrainingConfig(**(values | overrides))
 
 
@@ -60,8 +67,14 @@ def test_training_runs_end_to_end_and_resume_continues_exactly(tmp_path):
     torch.manual_seed(0)
     straight = train(tiny_config(), tmp_path / "straight", progress=False)
     assert [row["controller"] for row in straight.rows] == ["random"] * 2 + ["mpc"] * 2
-    for name in ["model.pt", "expert.json", "training_log.csv", "dataset.npz",
-                 "learning_curve.png", "checkpoint.pt"]:
+    for name in [
+        "model.pt",
+        "expert.json",
+        "training_log.csv",
+        "dataset.npz",
+        "learning_curve.png",
+        "checkpoint.pt",
+    ]:
         assert (tmp_path / "straight" / name).is_file()
 
     # Interrupted after three episodes, then resumed.
@@ -99,8 +112,13 @@ def test_resume_refuses_a_mismatched_or_corrupted_checkpoint(tmp_path):
 
 def test_train_command_reports_bad_input_with_exit_code_2(tmp_path):
     def run(*args):
-        return subprocess.run([sys.executable, "-m", "drake_metaloco.train", *args],
-                              cwd=tmp_path, capture_output=True, text=True, timeout=120)
+        return subprocess.run(
+            [sys.executable, "-m", "drake_metaloco.train", *args],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
 
     result = run("--condition", "moon", "--out", "x")
     assert result.returncode == 2 and "valid scenarios" in result.stderr

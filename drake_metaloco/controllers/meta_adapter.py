@@ -20,7 +20,14 @@ from typing import Any
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem, State
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+    State,
+)
 
 from drake_metaloco import robot
 from drake_metaloco.controllers.base import CONTROL_PERIOD_S
@@ -40,14 +47,14 @@ class TransitionWindow:
 
     previous_observation: np.ndarray | None = None
     states: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, OBSERVATION_SIZE)))
-    actions: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros((0, robot.NUM_JOINTS))
-    )
+    actions: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, robot.NUM_JOINTS)))
     next_states: np.ndarray = dataclasses.field(
         default_factory=lambda: np.zeros((0, OBSERVATION_SIZE))
     )
 
-    def appended(self, observation: np.ndarray, action: np.ndarray, window: int) -> TransitionWindow:
+    def appended(
+        self, observation: np.ndarray, action: np.ndarray, window: int
+    ) -> TransitionWindow:
         if self.previous_observation is None:
             return dataclasses.replace(self, previous_observation=observation)
         return TransitionWindow(
@@ -94,7 +101,9 @@ class MetaAdapterSystem(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(CONTROL_PERIOD_S, 0.0, self._Adapt)
         self.DeclareStateOutputPort("adapted_model", self._result_index)
         self.DeclareVectorOutputPort(
-            "condition_likelihoods", len(self._condition_names), self.CalcConditionLikelihoods,
+            "condition_likelihoods",
+            len(self._condition_names),
+            self.CalcConditionLikelihoods,
             prerequisites_of_calc={self.abstract_state_ticket(self._result_index)},
         )
 
@@ -170,18 +179,24 @@ class MetaController(Diagram):
         self.mpc = builder.AddNamedSystem(
             "mpc", MpcController(meta_model.model, mpc_config, device=device, adaptive=True)
         )
-        builder.Connect(self.adapter.GetOutputPort("adapted_model"),
-                        self.mpc.GetInputPort("adapted_model"))
-        builder.Connect(self.mpc.GetOutputPort("desired_joint_positions"),
-                        self.adapter.GetInputPort("desired_joint_positions"))
+        builder.Connect(
+            self.adapter.GetOutputPort("adapted_model"), self.mpc.GetInputPort("adapted_model")
+        )
+        builder.Connect(
+            self.mpc.GetOutputPort("desired_joint_positions"),
+            self.adapter.GetInputPort("desired_joint_positions"),
+        )
         builder.ExportInput(self.mpc.GetInputPort("observation"), "observation")
         builder.ConnectInput("observation", self.adapter.GetInputPort("observation"))
-        builder.ExportInput(self.mpc.GetInputPort("commanded_forward_velocity"),
-                            "commanded_forward_velocity")
-        builder.ExportOutput(self.mpc.GetOutputPort("desired_joint_positions"),
-                             "desired_joint_positions")
-        builder.ExportOutput(self.adapter.GetOutputPort("condition_likelihoods"),
-                             "condition_likelihoods")
+        builder.ExportInput(
+            self.mpc.GetInputPort("commanded_forward_velocity"), "commanded_forward_velocity"
+        )
+        builder.ExportOutput(
+            self.mpc.GetOutputPort("desired_joint_positions"), "desired_joint_positions"
+        )
+        builder.ExportOutput(
+            self.adapter.GetOutputPort("condition_likelihoods"), "condition_likelihoods"
+        )
         builder.BuildInto(self)
         self.set_name("meta_controller")
 
@@ -221,4 +236,3 @@ def load_meta_controller(directory: Path, *, device: str = "cpu") -> MetaControl
         except (ValueError, KeyError, TypeError) as error:
             raise ValueError(f"{config_path}: {error}") from None
     return MetaController(meta_model, mpc_config, adaptation, device=device)
-

@@ -119,9 +119,7 @@ class MpcController(JointTargetController):
             observation, torch.tensor(history, dtype=torch.float32), command, latent=latent
         )
         action = action.cpu().double().numpy()
-        state.get_mutable_abstract_state(self._warm_start_index).set_value(
-            self._planner.warm_start
-        )
+        state.get_mutable_abstract_state(self._warm_start_index).set_value(self._planner.warm_start)
         step_times = context.get_abstract_state(self._step_times_index).get_value()
         elapsed_ms = (time.perf_counter() - start) * 1e3
         state.get_mutable_abstract_state(self._step_times_index).set_value(
@@ -170,4 +168,3 @@ def load_expert(directory: Path, *, device: str = "cpu") -> tuple[ForwardModel, 
         except (ValueError, KeyError, TypeError) as error:
             raise ValueError(f"{config_path}: {error}") from None
     return model, config
-

@@ -6,10 +6,21 @@
   format and its training;
 - ``dataset``: transitions stored per episode with a held-out split by episode;
 - ``planner``: batched roll-outs and the random-shooting, CEM and MPPI planners;
-- ``benchmark``: planner step time against bare forward passes
-  (``python -m drake_metaloco.learning.benchmark``).
+- ``agent``: MPC settings (``MpcConfig``) to a planner;
+- ``reptile``: meta-training with one latent per condition (Algorithm 3);
+- ``adaptation``: online meta-adaptation from the last K transitions (Algorithm 4).
+
+The planner's speed against bare forward passes: ``benchmarks/planner_speed.py``.
 """
 
+from drake_metaloco.learning.adaptation import (
+    AdaptationConfig,
+    AdaptationResult,
+    MetaAdapter,
+    load_parameters_into,
+    working_copy,
+)
+from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
 from drake_metaloco.learning.forward_model import (
     FoldedForwardModel,
@@ -29,6 +40,7 @@ from drake_metaloco.learning.planner import (
     make_planner,
     rollout_returns,
 )
+from drake_metaloco.learning.reptile import MetaModel, ReptileConfig, meta_step_size, meta_train
 from drake_metaloco.learning.reward import (
     FALL_TILT,
     SPOTMICRO_STATE_DIM,
@@ -39,6 +51,17 @@ from drake_metaloco.learning.reward import (
 from drake_metaloco.learning.sampling import ConstrainedActionSampler
 
 __all__ = [
+    "AdaptationConfig",
+    "AdaptationResult",
+    "MetaAdapter",
+    "MetaModel",
+    "MpcConfig",
+    "ReptileConfig",
+    "load_parameters_into",
+    "make_mpc_planner",
+    "meta_step_size",
+    "meta_train",
+    "working_copy",
     "FALL_TILT",
     "PLANNERS",
     "SPOTMICRO_STATE_DIM",

@@ -1,6 +1,6 @@
 """Planner step time against bare batched MLP forward passes of the same rows.
 
-    python -m drake_metaloco.learning.benchmark [--threads 1 2] [--repeats 40]
+    python benchmarks/planner_speed.py [--threads 1 2] [--repeats 40]
 
 For each planner the baseline is the same number of forward passes of the same batch size
 through a plain ``nn.Sequential`` of the model's layers on ready-made inputs: what the
