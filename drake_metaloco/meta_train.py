@@ -93,7 +93,10 @@ def run_meta_training(
     provenance = {
         "command": "python -m drake_metaloco.meta_train --experts "
         + " ".join(experts)
-        + f" --iterations {config.outer_iterations} --seed {config.seed} --out {out}",
+        + f" --iterations {config.outer_iterations} --inner-steps {config.inner_steps}"
+        f" --inner-optimizer {config.inner_optimizer} --inner-lr {config.inner_learning_rate}"
+        f" --meta-step {config.meta_step} --latent-dim {config.latent_dim} --seed {config.seed}"
+        f" --out {out}",
         "git_commit": git_commit(),
         "wall_time_s": round(wall_time, 1),
         "experts": {name: str(path) for name, path in zip(experts, directories, strict=True)},
@@ -134,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--iterations", type=int, default=5000, help="outer iterations")
     parser.add_argument("--inner-steps", type=int, default=10)
+    parser.add_argument("--inner-optimizer", choices=("sgd", "adam"), default="adam")
+    parser.add_argument("--inner-lr", type=float, default=1e-3, help="inner learning rate")
+    parser.add_argument("--meta-step", type=float, default=0.3, help="β, decayed linearly")
     parser.add_argument("--latent-dim", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
@@ -143,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
         config = ReptileConfig(
             outer_iterations=args.iterations,
             inner_steps=args.inner_steps,
+            inner_optimizer=args.inner_optimizer,
+            inner_learning_rate=args.inner_lr,
+            meta_step=args.meta_step,
             latent_dim=args.latent_dim,
             seed=args.seed,
         )
