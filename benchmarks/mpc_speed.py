@@ -48,10 +48,35 @@ def mpc_step_ms(model, config: MpcConfig, steps: int) -> float:
     return log.extras["mpc_step_ms_median"]
 
 
+def meta_adapter_row(meta: str, steps: int = 60) -> None:
+    """The meta-adapter's step time and adapter + MPC together, per 50 Hz step."""
+    from drake_metaloco.controllers import make_controller
+
+    try:
+        controller = make_controller(f"meta:{meta}")
+    except ValueError:
+        print(f"no meta-trained model {meta!r}: skipping the adapter row")
+        return
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("sequence"), controller))
+    runner.run(duration_s=steps * 0.02, seed=0, stop_on_fall=False)
+    root = runner.simulator.get_context()
+    adapter_log = controller.adapter.Diagnostics(controller.adapter.GetMyContextFromRoot(root))
+    mpc_times = controller.mpc.step_times_ms(controller.mpc.GetMyContextFromRoot(root))
+    adapter_times = [entry[2] for entry in controller.adapter.step_log(
+        controller.adapter.GetMyContextFromRoot(root))]
+    together = [a + m for a, m in zip(adapter_times, mpc_times, strict=True)]
+    print(f"meta-adapter ({meta}, K = {controller.adapter.window}, "
+          f"{controller.adapter.inner_steps} inner steps): adapter median "
+          f"{adapter_log['adapter_step_ms_median']:.1f} ms, MPC median "
+          f"{statistics.median(mpc_times):.1f} ms, adapter + MPC median "
+          f"{statistics.median(together):.1f} ms per 50 Hz step")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--expert", default="default")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--meta", default="four_conditions", help="meta-trained model")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     directory = resolve_expert(args.expert)
@@ -86,6 +111,8 @@ def main() -> None:
         step = mpc_step_ms(model, config, steps)
         bare = bare_forward_ms(model, rows, passes)
         print(f"{label:58s} {evaluations:10d} {step:8.1f}ms {bare:8.1f}ms {step / bare:6.2f}")
+
+    meta_adapter_row(args.meta)
 
     log_path = directory / "training_log.csv"
     if log_path.is_file():

@@ -111,6 +111,18 @@ class MetaAdapterSystem(LeafSystem):
     def condition_names(self) -> tuple[str, ...]:
         return self._condition_names
 
+    @property
+    def window(self) -> int:
+        return self._config.window
+
+    @property
+    def inner_steps(self) -> int:
+        return self._config.inner_steps
+
+    def step_log(self, context: Context) -> tuple:
+        """(time, likelihoods, step ms) of every step so far."""
+        return context.get_abstract_state(self._log_index).get_value()
+
     def _Adapt(self, context: Context, state: State) -> None:
         start = time.perf_counter()
         window = context.get_abstract_state(self._window_index).get_value()
@@ -132,7 +144,7 @@ class MetaAdapterSystem(LeafSystem):
         output.SetFromVector(result.likelihoods.cpu().numpy())
 
     def Diagnostics(self, context: Context) -> dict[str, Any]:
-        log = context.get_abstract_state(self._log_index).get_value()
+        log = self.step_log(context)
         if not log:
             return {}
         times, likelihoods, step_ms = zip(*log, strict=True)
