@@ -724,9 +724,13 @@ def _likelihood_plot(rows, label: str, path: Path, title: str) -> dict[int, str]
     if not series:
         return {}
     names = _condition_names_of(rows, label)
-    length = min(len(t) for t, _ in series)
-    times = series[0][0][:length]
-    likelihoods = np.mean([values[:length] for _, values in series], axis=0)
+    # Episodes end at a fall: average over the episodes still running at each step.
+    longest = max(range(len(series)), key=lambda i: len(series[i][0]))
+    times = series[longest][0]
+    padded = np.full((len(series), len(times), series[0][1].shape[1]), np.nan)
+    for index, (_, values) in enumerate(series):
+        padded[index, : len(values)] = values
+    likelihoods = np.nanmean(padded, axis=0)
     plt = _pyplot()
     figure, axis = plt.subplots(figsize=(8, 3.5))
     for index in range(likelihoods.shape[1]):
