@@ -393,10 +393,21 @@ def _velocity_plot(rows: list[dict[str, Any]], out: Path) -> None:
                 continue
             series = np.load(path)
             color = f"C{index}"
-            axis.plot(series["times_s"], series["commanded_velocity"], "--", color=color,
-                      linewidth=1, label=f"command (seed {row['seed']})")
-            axis.plot(series["times_s"], _smooth(series["forward_velocity"]), color=color,
-                      alpha=0.8, label=f"measured (seed {row['seed']}, 0.2 s mean)")
+            axis.plot(
+                series["times_s"],
+                series["commanded_velocity"],
+                "--",
+                color=color,
+                linewidth=1,
+                label=f"command (seed {row['seed']})",
+            )
+            axis.plot(
+                series["times_s"],
+                _smooth(series["forward_velocity"]),
+                color=color,
+                alpha=0.8,
+                label=f"measured (seed {row['seed']}, 0.2 s mean)",
+            )
         axis.set_title(scenario)
         axis.set_ylabel("forward velocity (m/s)")
         axis.grid(alpha=0.3)

@@ -32,6 +32,7 @@ from pydrake.systems.framework import (
 from drake_metaloco import robot
 from drake_metaloco.controllers.base import CONTROL_PERIOD_S
 from drake_metaloco.controllers.mpc import MpcController
+from drake_metaloco.controllers.registry import resolve_learned, shipped_learned
 from drake_metaloco.learning.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
 from drake_metaloco.learning.agent import MpcConfig
 from drake_metaloco.learning.reptile import MetaModel
@@ -220,20 +221,11 @@ class MetaController(Diagram):
 
 def resolve_meta_model(spec: str) -> Path:
     """The directory of a meta-trained model: a name under models/learned/meta, or a path."""
-    candidate = Path(spec)
-    if candidate.is_file():
-        candidate = candidate.parent
-    if (candidate / META_MODEL_FILE).is_file():
-        return candidate
-    shipped = robot.models_directory() / "learned" / "meta" / spec
-    if (shipped / META_MODEL_FILE).is_file():
-        return shipped
-    raise FileNotFoundError(spec)
+    return resolve_learned(spec, "meta", META_MODEL_FILE)
 
 
 def shipped_meta_models() -> list[str]:
-    root = robot.models_directory() / "learned" / "meta"
-    return sorted(p.name for p in root.glob("*") if (p / META_MODEL_FILE).is_file())
+    return shipped_learned("meta", META_MODEL_FILE)
 
 
 def load_meta_controller(directory: Path, *, device: str = "cpu") -> MetaController:

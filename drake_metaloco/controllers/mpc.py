@@ -14,6 +14,7 @@ from pydrake.systems.framework import Context, State
 
 from drake_metaloco import robot
 from drake_metaloco.controllers.base import JointTargetController
+from drake_metaloco.controllers.registry import resolve_learned, shipped_learned
 from drake_metaloco.learning.adaptation import load_parameters_into
 from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.forward_model import ForwardModel
@@ -141,20 +142,11 @@ class MpcController(JointTargetController):
 
 def resolve_expert(spec: str) -> Path:
     """The directory of an expert: a name under models/learned/experts, or a path."""
-    candidate = Path(spec)
-    if candidate.is_file():
-        candidate = candidate.parent
-    if (candidate / EXPERT_MODEL_FILE).is_file():
-        return candidate
-    shipped = robot.models_directory() / "learned" / "experts" / spec
-    if (shipped / EXPERT_MODEL_FILE).is_file():
-        return shipped
-    raise FileNotFoundError(spec)
+    return resolve_learned(spec, "experts", EXPERT_MODEL_FILE)
 
 
 def shipped_experts() -> list[str]:
-    root = robot.models_directory() / "learned" / "experts"
-    return sorted(p.name for p in root.glob("*") if (p / EXPERT_MODEL_FILE).is_file())
+    return shipped_learned("experts", EXPERT_MODEL_FILE)
 
 
 def load_expert(directory: Path, *, device: str = "cpu") -> tuple[ForwardModel, MpcConfig]:
