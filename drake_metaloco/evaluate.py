@@ -166,6 +166,9 @@ class EpisodeTable:
         self.rows.append(_parse_row(text_row))
 
 
+_TEXT_COLUMNS = ("row", "column", "controller", "scenario", "scenario_text", "key")
+
+
 def _parse_row(row: dict[str, str]) -> dict[str, Any]:
     parsed: dict[str, Any] = {}
     for key, value in row.items():
@@ -173,6 +176,8 @@ def _parse_row(row: dict[str, str]) -> dict[str, Any]:
             parsed[key] = value == "True"
         elif value in ("", "None"):
             parsed[key] = None
+        elif key in _TEXT_COLUMNS:
+            parsed[key] = value
         else:
             try:
                 parsed[key] = float(value) if key not in ("seed",) else int(float(value))
