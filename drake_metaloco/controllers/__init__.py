@@ -40,43 +40,51 @@ def make_controller(spec: str, *, device: str = "cpu") -> System:
 
 def _make_expert(name_or_path: str, *, device: str) -> System:
     from drake_metaloco.controllers.mpc import (
+        EXPERT_MODEL_FILE,
         MpcController,
         load_expert,
         resolve_expert,
         shipped_experts,
     )
 
-    try:
-        directory = resolve_expert(name_or_path)
-    except FileNotFoundError:
-        shipped = ", ".join(shipped_experts()) or "none shipped"
-        raise ControllerError(
-            f"no expert {name_or_path!r}: not a shipped expert ({shipped}) nor a directory "
-            "holding model.pt"
-        ) from None
-    try:
+    def build(directory):
         model, config = load_expert(directory, device=device)
-    except ValueError as error:
-        raise ControllerError(f"cannot load expert {name_or_path!r}: {error}") from None
-    return MpcController(model, config, device=device)
+        return MpcController(model, config, device=device)
+
+    return _load_learned(
+        name_or_path, "expert", EXPERT_MODEL_FILE, resolve_expert, shipped_experts, build
+    )
 
 
 def _make_meta(name_or_path: str, *, device: str) -> System:
     from drake_metaloco.controllers.meta_adapter import (
+        META_MODEL_FILE,
         load_meta_controller,
         resolve_meta_model,
         shipped_meta_models,
     )
 
+    return _load_learned(
+        name_or_path,
+        "meta-trained model",
+        META_MODEL_FILE,
+        resolve_meta_model,
+        shipped_meta_models,
+        lambda directory: load_meta_controller(directory, device=device),
+    )
+
+
+def _load_learned(name_or_path, what, marker_file, resolve, shipped, build) -> System:
+    """Resolves a shipped name or a directory and builds it, with errors users can act on."""
     try:
-        directory = resolve_meta_model(name_or_path)
+        directory = resolve(name_or_path)
     except FileNotFoundError:
-        shipped = ", ".join(shipped_meta_models()) or "none shipped"
+        names = ", ".join(shipped()) or "none shipped"
         raise ControllerError(
-            f"no meta-trained model {name_or_path!r}: not a shipped one ({shipped}) nor a "
-            "directory holding meta_model.pt"
+            f"no {what} {name_or_path!r}: not a shipped one ({names}) nor a directory "
+            f"holding {marker_file}"
         ) from None
     try:
-        return load_meta_controller(directory, device=device)
+        return build(directory)
     except ValueError as error:
-        raise ControllerError(f"cannot load meta-trained model {name_or_path!r}: {error}") from None
+        raise ControllerError(f"cannot load {what} {name_or_path!r}: {error}") from None
