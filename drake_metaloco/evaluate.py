@@ -51,8 +51,13 @@ class EpisodeTask:
 
     @property
     def series_name(self) -> str:
-        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in self.key)
-        return f"{safe}.npz"
+        return series_file_name(self.key)
+
+
+def series_file_name(key: str) -> str:
+    """The file of an episode's time series, from its task key."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in key)
+    return f"{safe}.npz"
 
 
 # Episodes ------------------------------------------------------------------------------
@@ -60,8 +65,10 @@ class EpisodeTask:
 _RUNNERS: dict[tuple[str, str, str], Any] = {}  # per worker process: reuse diagrams
 
 
-def run_task(task: EpisodeTask, series_dir: str | None = None) -> dict[str, Any]:
-    """Runs one episode (in whichever process) and returns its metrics row."""
+def run_task(task: EpisodeTask) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
+    """Runs one episode (in whichever process or Ray worker) and returns its metrics row
+    and, for a task that keeps it, its time series (written by the caller, so a worker on
+    another machine needs no access to the output directory)."""
     from drake_metaloco.controllers import make_controller
     from drake_metaloco.diagram import MakeScenarioDiagram
     from drake_metaloco.episode import EpisodeRunner, episode_metrics
@@ -77,26 +84,34 @@ def run_task(task: EpisodeTask, series_dir: str | None = None) -> dict[str, Any]
     log = runner.run(duration_s=task.duration_s or scenario.duration_s, seed=task.seed)
     row = dataclasses.asdict(task) | episode_metrics(log)
     row["key"] = task.key
-    if task.keep_series and series_dir is not None:
-        series = {
-            "times_s": log.times_s,
-            "commanded_velocity": np.append(log.commands, np.nan)[: len(log.times_s)],
-            "forward_velocity": log.observations[:, FORWARD_VELOCITY],
-            "base_positions": log.base_positions,
-        }
-        series |= {
-            k: np.asarray(v)
-            for k, v in log.extras.items()
-            if isinstance(v, np.ndarray) and v.dtype.kind in "fiub"
-        }
-        np.savez_compressed(Path(series_dir) / task.series_name, **series)
-    return row
+    if not task.keep_series:
+        return row, None
+    series = {
+        "times_s": log.times_s,
+        "commanded_velocity": np.append(log.commands, np.nan)[: len(log.times_s)],
+        "forward_velocity": log.observations[:, FORWARD_VELOCITY],
+        "base_positions": log.base_positions,
+    }
+    series |= {
+        k: np.asarray(v)
+        for k, v in log.extras.items()
+        if isinstance(v, np.ndarray) and v.dtype.kind in "fiub"
+    }
+    return row, series
 
 
 def _init_worker() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+def _run_task_in_worker(task: EpisodeTask) -> tuple[dict[str, Any], dict | None]:
+    _init_worker()
+    return run_task(task)
+
+
+EXECUTORS = ("local", "ray")
 
 
 def run_tasks(
@@ -106,28 +121,86 @@ def run_tasks(
     series_dir: Path,
     done: Callable[[dict[str, Any]], None],
     progress: bool = True,
+    executor: str = "local",
+    ray_address: str | None = None,
 ) -> None:
-    """Runs tasks on `workers` processes (1: in this process), calling `done` per row."""
+    """Runs tasks and calls `done` with each row as it finishes.
+
+    `local`: on `workers` processes of this machine (1: in this process). `ray`: as Ray
+    tasks of one CPU each, on the cluster at `ray_address`, or on a local Ray of
+    `workers` CPUs when it is None. Every episode is seeded and single-threaded, so the
+    rows do not depend on the executor or the number of workers.
+    """
+    if executor not in EXECUTORS:
+        raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+    if not tasks:
+        return
     bar = tqdm(total=len(tasks), disable=not progress, unit="episode", file=sys.stderr)
-    if workers <= 1:
+
+    def finish(result: tuple[dict[str, Any], dict | None]) -> None:
+        row, series = result
+        if series is not None:
+            _write_series(series_dir / series_file_name(row["key"]), series)
+        done(row)
+        bar.update(1)
+
+    if executor == "ray":
+        for result in _ray_results(tasks, workers=workers, address=ray_address):
+            finish(result)
+    elif workers <= 1:
         _init_worker()
         for task in tasks:
-            done(run_task(task, str(series_dir)))
-            bar.update(1)
+            finish(run_task(task))
     else:
         import multiprocessing
 
         context = multiprocessing.get_context("fork")
         with context.Pool(workers, initializer=_init_worker) as pool:
-            results = pool.imap_unordered(_run_task_star, [(t, str(series_dir)) for t in tasks])
-            for row in results:
-                done(row)
-                bar.update(1)
+            for result in pool.imap_unordered(run_task, tasks):
+                finish(result)
     bar.close()
 
 
-def _run_task_star(arguments: tuple[EpisodeTask, str]) -> dict[str, Any]:
-    return run_task(*arguments)
+def _ray_results(
+    tasks: list[EpisodeTask], *, workers: int, address: str | None
+) -> Iterable[tuple[dict[str, Any], dict | None]]:
+    """Yields task results as Ray finishes them; starts (and stops) a local Ray if needed."""
+    try:
+        import ray
+    except ImportError:
+        raise EvaluationError(
+            "--executor ray needs Ray: pip install 'drake_metaloco[ray]'"
+        ) from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        options: dict[str, Any] = {
+            "log_to_driver": False,
+            "include_dashboard": False,
+            "configure_logging": False,
+            # Ray workers import this package; one torch/BLAS thread per episode.
+            "runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}},
+        }
+        if address:
+            ray.init(address=address, **options)
+        else:
+            ray.init(num_cpus=workers, **options)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=2)(_run_task_in_worker)
+        pending = [remote.remote(task) for task in tasks]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _write_series(path: Path, series: dict[str, np.ndarray]) -> None:
+    """Writes a series file atomically: a study interrupted mid-write leaves none."""
+    partial = path.with_name(path.name + ".partial")
+    with partial.open("wb") as file:
+        np.savez_compressed(file, **series)
+    partial.replace(path)
 
 
 # Results on disk -----------------------------------------------------------------------
@@ -167,6 +240,22 @@ class EpisodeTable:
 
 
 _TEXT_COLUMNS = ("row", "column", "controller", "scenario", "scenario_text", "key")
+
+
+#: Columns that measure this machine's speed, not the episode: they differ run to run.
+TIMING_COLUMNS = frozenset(
+    {"wall_time_s", "realtime_factor", "mpc_step_ms_median", "adapter_step_ms_median"}
+)
+
+
+def episode_outcomes(path: Path) -> dict[str, dict[str, str]]:
+    """An `episodes.csv`'s rows by key, without the timing columns: what must not depend
+    on where or how the episodes ran."""
+    with path.open(newline="") as file:
+        return {
+            row["key"]: {k: v for k, v in row.items() if k not in TIMING_COLUMNS}
+            for row in csv.DictReader(file)
+        }
 
 
 def _parse_row(row: dict[str, str]) -> dict[str, Any]:
@@ -896,10 +985,13 @@ def evaluate(
     workers: int = 1,
     duration_s: float | None = None,
     progress: bool = True,
+    executor: str = "local",
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
     """Runs the study's missing episodes and writes its report; returns its summary.
 
     `duration_s` shortens every episode (for quick checks; the paper's are 10 or 20 s).
+    `executor` and `ray_address`: see `run_tasks`.
     """
     if study_name not in STUDIES:
         raise EvaluationError(f"unknown study {study_name!r}; valid studies: {', '.join(STUDIES)}")
@@ -907,6 +999,8 @@ def evaluate(
     episodes = study.default_episodes if episodes is None else episodes
     if episodes < 1 or workers < 1:
         raise EvaluationError("need --episodes >= 1 and --workers >= 1")
+    if executor not in EXECUTORS:
+        raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
     if duration_s is not None and not duration_s > 0:
         raise EvaluationError(f"--duration must be positive, got {duration_s}")
     out = out or Path("results") / study_name
@@ -920,12 +1014,25 @@ def evaluate(
     _check_controllers({task.controller for task in tasks})
     start = time.perf_counter()
     run_tasks(
-        tasks, workers=workers, series_dir=out / SERIES_DIR, done=table.append, progress=progress
+        tasks,
+        workers=workers,
+        series_dir=out / SERIES_DIR,
+        done=table.append,
+        progress=progress,
+        executor=executor,
+        ray_address=ray_address,
     )
     wall_time = time.perf_counter() - start
     wanted = {task.key for task in all_tasks}
     rows = [row for row in table.rows if row["key"] in wanted]
     body, summary = study.report(rows, out)
+    where = (
+        f"Ray at {ray_address}"
+        if executor == "ray" and ray_address
+        else f"a local Ray of {workers} CPU(s)"
+        if executor == "ray"
+        else f"{workers} local worker process(es)"
+    )
     summary["wall_time_s_this_run"] = wall_time
     summary["episodes_run_this_run"] = len(tasks)
     report = (
@@ -934,7 +1041,8 @@ def evaluate(
         "without |roll| or |pitch| > π/4. Produced by\n\n"
         f"    python -m drake_metaloco.evaluate --study {study_name} --episodes {episodes} "
         f"--seed {seed} --out {out}\n\n{body}\n\n"
-        f"This run: {len(tasks)} episodes in {wall_time:.0f} s with {workers} worker(s).\n"
+        f"{_speed_section(out)}"
+        f"This run: {len(tasks)} episodes in {wall_time:.0f} s on {where}.\n"
     )
     (out / "report.md").write_text(report)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
@@ -946,6 +1054,33 @@ def evaluate(
         for controller in study.records_evaluation_of:
             record_evaluation(controller, command, summary)
     return summary
+
+
+SPEED_FILE = "speed.json"
+
+
+def _speed_section(out: Path) -> str:
+    """The study's wall times by executor, where `benchmarks/study_speed.py` measured them."""
+    path = out / SPEED_FILE
+    if not path.is_file():
+        return ""
+    speed = json.loads(path.read_text())
+    lines = [
+        "## Wall time on this machine",
+        "",
+        f"The whole study ({speed['episodes']} episodes), measured by "
+        f"`{speed['command']}` on {speed['machine']}, {speed['date']}:",
+        "",
+        "| executor | CPUs | wall time | speed-up | same rows as 1 worker |",
+        "|---|---|---|---|---|",
+    ]
+    base = speed["runs"][0]["wall_time_s"]
+    for run in speed["runs"]:
+        lines.append(
+            f"| {run['label']} | {run['cpus']} | {run['wall_time_s'] / 60:.1f} min | "
+            f"{base / run['wall_time_s']:.2f}× | {'yes' if run['identical'] else 'NO'} |"
+        )
+    return "\n".join(lines) + "\n\n"
 
 
 def record_evaluation(controller: str, command: str, summary: dict[str, Any]) -> None:
@@ -992,6 +1127,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, help="output directory (default results/STUDY)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--duration", type=float, help="shorten every episode (seconds)")
+    parser.add_argument(
+        "--executor",
+        default="local",
+        help="local (worker processes) or ray (Ray tasks; see --ray-address)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        help="an existing Ray cluster, e.g. ray://head:10001 or auto (default: start a local "
+        "Ray with --workers CPUs)",
+    )
     args = parser.parse_args(argv)
     if args.list:
         for study in STUDIES.values():
@@ -1007,6 +1152,8 @@ def main(argv: list[str] | None = None) -> int:
             out=args.out,
             workers=args.workers,
             duration_s=args.duration,
+            executor=args.executor,
+            ray_address=args.ray_address,
         )
     except (EvaluationError, ScenarioError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)

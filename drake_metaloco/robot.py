@@ -8,6 +8,7 @@ controllers' actions and of the joint part of the observation.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
@@ -83,12 +84,17 @@ def nominal_joint_positions() -> np.ndarray:
     return np.tile(NOMINAL_LEG_POSE, len(LEG_NAMES)).astype(float)
 
 
-def action_lower_limits() -> np.ndarray:
-    return nominal_joint_positions() - np.tile(ACTION_HALF_RANGE, len(LEG_NAMES))
+def action_lower_limits(half_range: Sequence[float] | None = None) -> np.ndarray:
+    """The lowest joint targets: nominal minus `half_range` (default `ACTION_HALF_RANGE`)
+    per (hip roll, hip pitch, knee), never below the joint limits."""
+    box = np.tile(ACTION_HALF_RANGE if half_range is None else half_range, len(LEG_NAMES))
+    return np.maximum(nominal_joint_positions() - box, joint_position_lower_limits())
 
 
-def action_upper_limits() -> np.ndarray:
-    return nominal_joint_positions() + np.tile(ACTION_HALF_RANGE, len(LEG_NAMES))
+def action_upper_limits(half_range: Sequence[float] | None = None) -> np.ndarray:
+    """The highest joint targets; see `action_lower_limits`."""
+    box = np.tile(ACTION_HALF_RANGE if half_range is None else half_range, len(LEG_NAMES))
+    return np.minimum(nominal_joint_positions() + box, joint_position_upper_limits())
 
 
 def joint_position_lower_limits() -> np.ndarray:

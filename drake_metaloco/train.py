@@ -22,6 +22,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -109,16 +110,23 @@ def default_mpc_config(
     *,
     constrained: bool = True,
     reward_options: dict[str, Any] | None = None,
+    action_half_range: Sequence[float] | None = None,
 ) -> MpcConfig:
     """The MPC that training uses unless told otherwise (see the README for why)."""
     if planner not in PLANNER_BUDGETS:
         raise TrainingError(f"unknown planner {planner!r}; valid: {', '.join(PLANNER_BUDGETS)}")
-    config = MpcConfig(
-        planner=planner,
-        planner_options=dict(PLANNER_BUDGETS[planner]),
-        reward_options=DEFAULT_REWARD_OPTIONS | (reward_options or {}),
-        constrained=constrained,
-    )
+    try:
+        config = MpcConfig.from_dict(
+            {
+                "planner": planner,
+                "planner_options": dict(PLANNER_BUDGETS[planner]),
+                "reward_options": DEFAULT_REWARD_OPTIONS | (reward_options or {}),
+                "constrained": constrained,
+                "action_half_range": action_half_range,
+            }
+        )
+    except ValueError as error:
+        raise TrainingError(str(error)) from None
     try:
         make_reward(config)
     except (TypeError, ValueError) as error:
@@ -154,7 +162,8 @@ class Trainer:
         self.config = config
         self.out = out
         scenario = load_scenario(config.condition)
-        self._random_runner = EpisodeRunner(MakeScenarioDiagram(scenario, RandomController()))
+        random_controller = RandomController(action_half_range=config.mpc.action_half_range)
+        self._random_runner = EpisodeRunner(MakeScenarioDiagram(scenario, random_controller))
         with torch.random.fork_rng():  # seeded initial weights, global RNG untouched
             torch.manual_seed(config.seed)
             self.model = ForwardModel(
@@ -437,6 +446,15 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="reward weights and scales as JSON, e.g. '{\"velocity_scale\": 0.35}'",
     )
+    parser.add_argument(
+        "--action-half-range",
+        type=float,
+        nargs=3,
+        metavar=("HIP_ROLL", "HIP_PITCH", "KNEE"),
+        default=None,
+        help="joint-target box around the nominal pose, rad (default: the authors' "
+        f"{' '.join(map(str, robot.ACTION_HALF_RANGE))})",
+    )
     parser.add_argument("--epochs", type=int, default=5, help="epochs after each episode")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -462,7 +480,10 @@ def main(argv: list[str] | None = None) -> int:
                 seed=args.seed,
                 epochs_per_episode=args.epochs,
                 mpc=default_mpc_config(
-                    args.planner, constrained=not args.unconstrained, reward_options=args.reward
+                    args.planner,
+                    constrained=not args.unconstrained,
+                    reward_options=args.reward,
+                    action_half_range=args.action_half_range,
                 ),
             )
         trainer = train(config, args.out, resume=args.resume)

@@ -53,16 +53,47 @@ def test_a_study_writes_its_report_and_skips_done_episodes(tmp_path):
 
 
 @needs_default_expert
-def test_worker_processes_give_the_same_episodes_as_one_process(tmp_path):
+def test_worker_processes_and_ray_give_the_same_episodes_as_one_process(tmp_path):
+    pytest.importorskip("ray")
     kwargs = dict(episodes=2, duration_s=0.2, progress=False)
     evaluation.evaluate("velocity_tracking", out=tmp_path / "one", workers=1, **kwargs)
     evaluation.evaluate("velocity_tracking", out=tmp_path / "two", workers=2, **kwargs)
+    summary = evaluation.evaluate(
+        "velocity_tracking", out=tmp_path / "ray", workers=2, executor="ray", **kwargs
+    )
 
-    def distances(directory):
-        with (directory / "episodes.csv").open() as file:
-            return {r["key"]: r["distance_m"] for r in csv.DictReader(file)}
+    one = evaluation.episode_outcomes(tmp_path / "one" / "episodes.csv")
+    assert len(one) == 4 and summary["episodes_run_this_run"] == 4
+    assert evaluation.episode_outcomes(tmp_path / "two" / "episodes.csv") == one
+    assert evaluation.episode_outcomes(tmp_path / "ray" / "episodes.csv") == one
+    # Time series come back from Ray workers and are written by the driver.
+    assert sorted(p.name for p in (tmp_path / "ray" / "series").iterdir()) == sorted(
+        p.name for p in (tmp_path / "one" / "series").iterdir()
+    )
+    assert "a local Ray of 2 CPU(s)" in (tmp_path / "ray" / "report.md").read_text()
 
-    assert distances(tmp_path / "one") == distances(tmp_path / "two")
+
+def test_unknown_executor_is_refused_before_any_episode(tmp_path):
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "drake_metaloco.evaluate",
+            "--study",
+            "table1",
+            "--executor",
+            "dask",
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert "unknown executor 'dask'; valid: local, ray" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "out").exists()
 
 
 def test_unknown_study_exits_2(tmp_path):

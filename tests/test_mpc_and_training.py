@@ -54,6 +54,29 @@ def test_mpc_block_runs_in_a_diagram_and_respects_the_joint_box():
     assert log.extras["mpc_model_evaluations_per_step"] == 20 * 2 * 3
 
 
+def test_a_wider_action_box_reaches_further_but_stays_inside_the_joint_limits():
+    wide = default_mpc_config("cem", action_half_range=(0.3, 0.5, 0.5))
+    wide.planner_options = dict(TINY_MPC.planner_options)
+    lower, upper = (
+        robot.action_lower_limits((0.3, 0.5, 0.5)),
+        robot.action_upper_limits((0.3, 0.5, 0.5)),
+    )
+    # The knee's upper joint limit (0.1 rad) is not reached; every box stays inside it.
+    assert np.all(lower >= robot.joint_position_lower_limits())
+    assert np.all(upper <= robot.joint_position_upper_limits())
+    assert np.all(upper - lower > robot.action_upper_limits() - robot.action_lower_limits())
+    runner = EpisodeRunner(
+        MakeScenarioDiagram(load_scenario("default"), MpcController(untrained_model(), wide))
+    )
+    actions = runner.run(duration_s=0.6, seed=0).actions
+    assert np.all(actions >= lower - 1e-5) and np.all(actions <= upper + 1e-5)
+    assert np.any(actions > robot.action_upper_limits() + 1e-3) or np.any(
+        actions < robot.action_lower_limits() - 1e-3
+    )
+    with pytest.raises(TrainingError, match="3 positive numbers"):
+        default_mpc_config("cem", action_half_range=(0.3, -0.5, 0.5))
+
+
 def test_mpc_episode_depends_only_on_its_seed():
     controller = MpcController(untrained_model(), TINY_MPC)
     runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller))
@@ -122,6 +145,9 @@ def test_train_command_reports_bad_input_with_exit_code_2(tmp_path):
 
     result = run("--condition", "moon", "--out", "x")
     assert result.returncode == 2 and "valid scenarios" in result.stderr
+    result = run("--action-half-range", "0.1", "0", "0.2", "--out", "x")
+    assert result.returncode == 2 and "3 positive numbers" in result.stderr
+    assert not (tmp_path / "x").exists()
     result = run("--out", "empty", "--resume")
     assert result.returncode == 2 and "nothing to resume" in result.stderr
     assert "Traceback" not in result.stderr

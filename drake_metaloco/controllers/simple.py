@@ -25,11 +25,18 @@ class RandomController(JointTargetController):
     on the context's seed and the step index, so a seed gives one episode.
     """
 
-    def __init__(self, *, constrained: bool = True) -> None:
+    def __init__(
+        self,
+        *,
+        constrained: bool = True,
+        action_half_range: tuple[float, float, float] | None = None,
+    ) -> None:
         super().__init__()
         config = MpcConfig(constrained=constrained, control_period_s=CONTROL_PERIOD_S)
         self._sampler = make_action_sampler(
-            robot.action_lower_limits(), robot.action_upper_limits(), config
+            robot.action_lower_limits(action_half_range),
+            robot.action_upper_limits(action_half_range),
+            config,
         )
         self._generator = torch.Generator()  # scratch: reseeded from the context every step
 

@@ -36,6 +36,9 @@ class MpcConfig:
     max_velocity: float = 8.0
     max_acceleration: float = 80.0
     max_jerk: float = 8000.0
+    # Half-width of the joint-target box around the nominal pose per joint type
+    # (hip roll, hip pitch, knee); None is the authors' box, `robot.ACTION_HALF_RANGE`.
+    action_half_range: tuple[float, float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -46,6 +49,14 @@ class MpcConfig:
         unknown = set(values) - names
         if unknown:
             raise ValueError(f"unknown MPC settings {sorted(unknown)}; valid: {sorted(names)}")
+        if values.get("action_half_range") is not None:
+            half_range = tuple(float(v) for v in values["action_half_range"])
+            if len(half_range) != 3 or min(half_range) <= 0:
+                raise ValueError(
+                    "action_half_range needs 3 positive numbers (hip roll, hip pitch, knee), "
+                    f"got {values['action_half_range']!r}"
+                )
+            values["action_half_range"] = half_range
         return cls(**values)
 
 

@@ -13,4 +13,3 @@ def test_learning_imports_nothing_from_drake_or_the_rest_of_the_project():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
-

@@ -1,0 +1,98 @@
+"""A saved Meshcat replay, opened in a real browser (headless Chromium), draws the robot
+and plays: what a user sees when they open the HTML file `simulate` writes."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+# Headless on a machine with no GPU and no network: software WebGL (SwiftShader), and
+# none of the background connections a closed network refuses.
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--window-size=640,480",
+)
+
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None and not os.environ.get("CI"),
+    reason="no chromium (.ci/run installs Debian's chromium)",
+)
+
+
+def _screenshot(page, out_dir, played_ms: int) -> np.ndarray:
+    """The page after `played_ms` of (virtual) time, as an RGB array."""
+    shot = out_dir / f"after_{played_ms}ms.png"
+    subprocess.run(
+        [
+            CHROMIUM,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={out_dir / f'profile_{played_ms}'}",
+            f"--virtual-time-budget={played_ms}",
+            f"--screenshot={shot}",
+            page.as_uri(),
+        ],
+        capture_output=True,
+        timeout=120,
+        check=True,
+    )
+    return np.asarray(Image.open(shot).convert("RGB")).astype(int)
+
+
+def _robot_pixels(image: np.ndarray) -> np.ndarray:
+    """Where the robot's yellow legs and body (rgba 0.95 0.75 0.1 in the SDF) are drawn."""
+    red, green, blue = image[..., 0], image[..., 1], image[..., 2]
+    return (red > 150) & (green > 110) & (blue < 90)
+
+
+def test_a_saved_replay_draws_the_robot_and_plays_in_chromium(tmp_path):
+    assert CHROMIUM is not None, "CI must install chromium"
+    page = tmp_path / "replay.html"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "drake_metaloco.simulate",
+            "--scenario",
+            "default",
+            "--controller",
+            "random",
+            "--duration",
+            "3",
+            "--continue-after-fall",
+            "--output",
+            str(page),
+        ],
+        capture_output=True,
+        timeout=300,
+        check=True,
+    )
+    early = _screenshot(page, tmp_path, 300)
+    late = _screenshot(page, tmp_path, 2500)
+
+    robot_early, robot_late = _robot_pixels(early), _robot_pixels(late)
+    assert robot_early.sum() > 50 and robot_late.sum() > 50, "the robot is not drawn"
+    # Between the two moments the legs moved: pixels changed, and only near the robot.
+    changed = np.abs(early - late).sum(axis=-1) > 30
+    assert changed.sum() > 100, "the replay does not play"
+    rows, columns = np.nonzero(robot_early | robot_late)
+    margin = 40
+    near_robot = np.zeros_like(changed)
+    near_robot[
+        max(rows.min() - margin, 0) : rows.max() + margin,
+        max(columns.min() - margin, 0) : columns.max() + margin,
+    ] = True
+    assert changed[near_robot].sum() > 0.9 * changed.sum()
