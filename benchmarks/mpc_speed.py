@@ -62,14 +62,18 @@ def meta_adapter_row(meta: str, steps: int = 60) -> None:
     root = runner.simulator.get_context()
     adapter_log = controller.adapter.Diagnostics(controller.adapter.GetMyContextFromRoot(root))
     mpc_times = controller.mpc.step_times_ms(controller.mpc.GetMyContextFromRoot(root))
-    adapter_times = [entry[2] for entry in controller.adapter.step_log(
-        controller.adapter.GetMyContextFromRoot(root))]
+    adapter_times = [
+        entry[2]
+        for entry in controller.adapter.step_log(controller.adapter.GetMyContextFromRoot(root))
+    ]
     together = [a + m for a, m in zip(adapter_times, mpc_times, strict=True)]
-    print(f"meta-adapter ({meta}, K = {controller.adapter.window}, "
-          f"{controller.adapter.inner_steps} inner steps): adapter median "
-          f"{adapter_log['adapter_step_ms_median']:.1f} ms, MPC median "
-          f"{statistics.median(mpc_times):.1f} ms, adapter + MPC median "
-          f"{statistics.median(together):.1f} ms per 50 Hz step")
+    print(
+        f"meta-adapter ({meta}, K = {controller.adapter.window}, "
+        f"{controller.adapter.inner_steps} inner steps): adapter median "
+        f"{adapter_log['adapter_step_ms_median']:.1f} ms, MPC median "
+        f"{statistics.median(mpc_times):.1f} ms, adapter + MPC median "
+        f"{statistics.median(together):.1f} ms per 50 Hz step"
+    )
 
 
 def main() -> None:

@@ -177,8 +177,6 @@ def _ray_results(
             "log_to_driver": False,
             "include_dashboard": False,
             "configure_logging": False,
-            # Ray workers import this package; one torch/BLAS thread per episode.
-            "runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}},
         }
         if address:
             ray.init(address=address, **options)

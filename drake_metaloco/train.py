@@ -79,10 +79,13 @@ class TrainingError(ValueError):
     """Bad arguments, or a checkpoint that does not belong to this run."""
 
 
+DEFAULT_EPISODES = 80
+
+
 @dataclasses.dataclass
 class TrainingConfig:
     condition: str = "default"
-    episodes: int = 80
+    episodes: int = DEFAULT_EPISODES
     random_episodes: int = 20
     episode_duration_s: float = 10.0
     seed: int = 0
@@ -267,7 +270,9 @@ class Trainer:
             "drake_metaloco.training_checkpoint"
         ):
             raise TrainingError(f"{path} is not a drake_metaloco training checkpoint")
-        if checkpoint["config"] != self.config.to_dict():
+        # Only the number of MPC episodes may change on resume: a run can be extended.
+        saved = dict(checkpoint["config"], episodes=self.config.episodes)
+        if saved != self.config.to_dict():
             raise TrainingError(
                 f"{path} was made with another configuration; resume with the same "
                 f"arguments or a new --out (saved: {checkpoint['config']})"
@@ -430,7 +435,11 @@ def _parser() -> argparse.ArgumentParser:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--condition", default="default", help="the scenario to train in")
-    parser.add_argument("--episodes", type=int, default=80, help="MPC episodes")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        help=f"MPC episodes (default {DEFAULT_EPISODES}; with --resume: extends the run to this)",
+    )
     parser.add_argument("--random-episodes", type=int, default=20)
     parser.add_argument("--episode-duration", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
@@ -468,7 +477,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.resume and (args.out / CONFIG_FILE).is_file():
             config = TrainingConfig.from_dict(json.loads((args.out / CONFIG_FILE).read_text()))
+            if args.episodes is not None:  # extends (or shortens) the run
+                config.episodes = args.episodes
         else:
+            args.episodes = DEFAULT_EPISODES if args.episodes is None else args.episodes
             if args.episodes < 0 or args.random_episodes < 1:
                 raise TrainingError("need --episodes >= 0 and --random-episodes >= 1")
             load_scenario(args.condition)  # validates the name

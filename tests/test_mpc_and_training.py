@@ -100,13 +100,9 @@ def test_training_runs_end_to_end_and_resume_continues_exactly(tmp_path):
     ]:
         assert (tmp_path / "straight" / name).is_file()
 
-    # Interrupted after three episodes, then resumed.
+    # Stopped after three episodes, then resumed and extended to the straight run's four.
     interrupted = train(tiny_config(episodes=1), tmp_path / "resumed", progress=False)
     assert interrupted.next_episode == 3
-    checkpoint_path = tmp_path / "resumed" / "checkpoint.pt"
-    checkpoint = torch.load(checkpoint_path, weights_only=False)
-    checkpoint["config"]["episodes"] = 2  # as if it had been stopped, not finished
-    torch.save(checkpoint, checkpoint_path)
     resumed = train(tiny_config(), tmp_path / "resumed", resume=True, progress=False)
     assert resumed.next_episode == 4
     for mine, theirs in zip(resumed.rows, straight.rows, strict=True):
