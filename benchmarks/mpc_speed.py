@@ -48,15 +48,25 @@ def mpc_step_ms(model, config: MpcConfig, steps: int) -> float:
     return log.extras["mpc_step_ms_median"]
 
 
-def meta_adapter_row(meta: str, steps: int = 60) -> None:
-    """The meta-adapter's step time and adapter + MPC together, per 50 Hz step."""
+def meta_adapter_row(meta: str, steps: int = 60, population: int | None = None) -> None:
+    """The meta-adapter's step time and adapter + MPC together, per 50 Hz step; with
+    `population`, the shipped CEM with that many sequences per iteration instead."""
     from drake_metaloco.controllers import make_controller
+    from drake_metaloco.controllers.meta_adapter import MetaController
 
     try:
         controller = make_controller(f"meta:{meta}")
     except ValueError:
         print(f"no meta-trained model {meta!r}: skipping the adapter row")
         return
+    if population is not None:
+        config = controller.mpc.config
+        options = dict(config.planner_options, population=population)
+        controller = MetaController(
+            controller.adapter.meta_model,
+            MpcConfig(**(config.to_dict() | {"planner_options": options})),
+            controller.adapter.config,
+        )
     runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("sequence"), controller))
     runner.run(duration_s=steps * 0.02, seed=0, stop_on_fall=False)
     root = runner.simulator.get_context()
@@ -68,7 +78,8 @@ def meta_adapter_row(meta: str, steps: int = 60) -> None:
     ]
     together = [a + m for a, m in zip(adapter_times, mpc_times, strict=True)]
     print(
-        f"meta-adapter ({meta}, K = {controller.adapter.window}, "
+        f"meta-adapter ({meta}, {controller.mpc.config.planner} "
+        f"{controller.mpc.config.planner_options}, K = {controller.adapter.window}, "
         f"{controller.adapter.inner_steps} inner steps): adapter median "
         f"{adapter_log['adapter_step_ms_median']:.1f} ms, MPC median "
         f"{statistics.median(mpc_times):.1f} ms, adapter + MPC median "
@@ -81,6 +92,11 @@ def main() -> None:
     parser.add_argument("--expert", default="default")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--meta", default="four_conditions", help="meta-trained model")
+    parser.add_argument(
+        "--meta-population",
+        type=int,
+        help="also time the meta controller with this CEM population per iteration",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     directory = resolve_expert(args.expert)
@@ -117,6 +133,8 @@ def main() -> None:
         print(f"{label:58s} {evaluations:10d} {step:8.1f}ms {bare:8.1f}ms {step / bare:6.2f}")
 
     meta_adapter_row(args.meta)
+    if args.meta_population:
+        meta_adapter_row(args.meta, population=args.meta_population)
 
     log_path = directory / "training_log.csv"
     if log_path.is_file():

@@ -113,6 +113,14 @@ class MetaAdapterSystem(LeafSystem):
         return self._condition_names
 
     @property
+    def meta_model(self) -> MetaModel:
+        return self._adapter.meta_model
+
+    @property
+    def config(self) -> AdaptationConfig:
+        return self._config
+
+    @property
     def window(self) -> int:
         return self._config.window
 
