@@ -95,7 +95,12 @@ def run_meta_training(
         + " ".join(experts)
         + f" --iterations {config.outer_iterations} --inner-steps {config.inner_steps}"
         f" --inner-optimizer {config.inner_optimizer} --inner-lr {config.inner_learning_rate}"
-        f" --meta-step {config.meta_step} --latent-dim {config.latent_dim} --seed {config.seed}"
+        + (
+            f" --latent-lr {config.latent_learning_rate}"
+            if config.latent_learning_rate is not None
+            else ""
+        )
+        + f" --meta-step {config.meta_step} --latent-dim {config.latent_dim} --seed {config.seed}"
         f" --out {out}",
         "git_commit": git_commit(),
         "wall_time_s": round(wall_time, 1),
@@ -139,6 +144,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--inner-steps", type=int, default=10)
     parser.add_argument("--inner-optimizer", choices=("sgd", "adam"), default="adam")
     parser.add_argument("--inner-lr", type=float, default=1e-3, help="inner learning rate")
+    parser.add_argument(
+        "--latent-lr",
+        type=float,
+        default=None,
+        help="inner learning rate of the condition latents (default: --inner-lr)",
+    )
     parser.add_argument("--meta-step", type=float, default=0.3, help="β, decayed linearly")
     parser.add_argument("--latent-dim", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
@@ -151,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             inner_steps=args.inner_steps,
             inner_optimizer=args.inner_optimizer,
             inner_learning_rate=args.inner_lr,
+            latent_learning_rate=args.latent_lr,
             meta_step=args.meta_step,
             latent_dim=args.latent_dim,
             seed=args.seed,
