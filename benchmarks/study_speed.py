@@ -2,10 +2,11 @@
 
     python benchmarks/study_speed.py --study table1 --episodes 10 --out results/table1
 
-Each configuration runs the study from scratch in `OUT/speed/<label>/`; the rows it
-produces are checked against the 1-worker run (everything but the timing columns must be
-equal). The wall times go to `OUT/speed.json`, and the study's report in `OUT` is written
-again with them (its own episodes are the same seeds, so none are run twice).
+Each configuration runs the study from scratch in `OUT/speed/<label>/`, alone on the
+machine; the rows it produces are checked against the 1-worker run (everything but the
+timing columns must be equal). `--only local1` re-measures one configuration. The wall
+times go to `OUT/speed.json`, and the study's report in `OUT` is written again with them
+(its own episodes are the same seeds, so none are run twice).
 """
 
 from __future__ import annotations
@@ -22,11 +23,11 @@ from pathlib import Path
 
 from drake_metaloco import evaluate as evaluation
 
-CONFIGURATIONS = (  # label, executor, CPUs
-    ("1 local worker", "local", 1),
-    ("2 local workers", "local", 2),
-    ("local Ray, 2 CPUs", "ray", 2),
-)
+CONFIGURATIONS = {  # name: label, executor, CPUs
+    "local1": ("1 local worker", "local", 1),
+    "local2": ("2 local workers", "local", 2),
+    "ray2": ("local Ray, 2 CPUs", "ray", 2),
+}
 
 
 def _directory_name(label: str) -> str:
@@ -40,14 +41,33 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--duration", type=float, help="shorten every episode (seconds)")
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        choices=tuple(CONFIGURATIONS),
+        help="re-measure only these configurations; the others keep their speed.json entry",
+    )
     args = parser.parse_args()
     if args.study not in evaluation.STUDIES:
         print(f"error: unknown study {args.study!r}", file=sys.stderr)
         return 2
+    speed_path = args.out / evaluation.SPEED_FILE
+    previous = {}
+    if args.only and speed_path.is_file():
+        previous = {run["label"]: run for run in json.loads(speed_path.read_text())["runs"]}
     runs = []
     reference = None
-    for label, executor, cpus in CONFIGURATIONS:
+    for name, (label, executor, cpus) in CONFIGURATIONS.items():
         out = args.out / "speed" / _directory_name(label)
+        if args.only and name not in args.only:
+            if label not in previous:
+                print(f"error: no earlier measurement of {label!r} in {speed_path}")
+                return 2
+            outcomes = evaluation.episode_outcomes(out / "episodes.csv")
+            reference = reference or outcomes
+            runs.append(previous[label] | {"identical": outcomes == reference})
+            print(f"{label:20s} {runs[-1]['wall_time_s'] / 60:6.1f} min  (earlier run)")
+            continue
         shutil.rmtree(out, ignore_errors=True)  # from scratch: nothing skipped
         start = time.perf_counter()
         evaluation.evaluate(
@@ -61,6 +81,10 @@ def main() -> int:
         )
         wall_time = time.perf_counter() - start
         outcomes = evaluation.episode_outcomes(out / "episodes.csv")
+        # The series and plots repeat the study's own; the rows and report are the record.
+        shutil.rmtree(out / evaluation.SERIES_DIR, ignore_errors=True)
+        for plot in out.glob("*.png"):
+            plot.unlink()
         reference = reference or outcomes
         runs.append(
             {
@@ -80,6 +104,8 @@ def main() -> int:
         f"python benchmarks/study_speed.py --study {args.study} --episodes {args.episodes} "
         f"--seed {args.seed} --out {args.out}"
     )
+    for run in runs:
+        run.setdefault("date", datetime.date.today().isoformat())
     speed = {
         "command": command,
         "episodes": runs[0]["episodes"],
@@ -87,8 +113,8 @@ def main() -> int:
         "date": datetime.date.today().isoformat(),
         "runs": runs,
     }
-    (args.out).mkdir(parents=True, exist_ok=True)
-    (args.out / evaluation.SPEED_FILE).write_text(json.dumps(speed, indent=2) + "\n")
+    args.out.mkdir(parents=True, exist_ok=True)
+    speed_path.write_text(json.dumps(speed, indent=2) + "\n")
     if args.duration is None:
         # The study's own report, now with the wall times (its episodes are done already
         # when it was run with the same seeds; any missing ones run here).

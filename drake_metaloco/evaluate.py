@@ -1040,7 +1040,11 @@ def evaluate(
         f"    python -m drake_metaloco.evaluate --study {study_name} --episodes {episodes} "
         f"--seed {seed} --out {out}\n\n{body}\n\n"
         f"{_speed_section(out)}"
-        f"This run: {len(tasks)} episodes in {wall_time:.0f} s on {where}.\n"
+        + (
+            f"This run: {len(tasks)} episodes in {wall_time:.0f} s on {where}.\n"
+            if tasks
+            else f"All {len(all_tasks)} episodes were in `episodes.csv` already; none ran now.\n"
+        )
     )
     (out / "report.md").write_text(report)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
