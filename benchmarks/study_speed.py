@@ -12,6 +12,7 @@ times go to `OUT/speed.json`, and the study's report in `OUT` is written again w
 from __future__ import annotations
 
 import argparse
+import csv
 import datetime
 import json
 import os
@@ -34,6 +35,13 @@ def _directory_name(label: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in label).strip("_")
 
 
+def _episode_time(out: Path) -> float:
+    """The episodes' own wall times, summed: what one worker would have taken for them at
+    the machine's speed during this run (the machine's speed drifts from hour to hour)."""
+    with (out / "episodes.csv").open(newline="") as file:
+        return sum(float(row["wall_time_s"]) for row in csv.DictReader(file))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--study", default="table1", help=", ".join(evaluation.STUDIES))
@@ -47,25 +55,39 @@ def main() -> int:
         choices=tuple(CONFIGURATIONS),
         help="re-measure only these configurations; the others keep their speed.json entry",
     )
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="run nothing: rewrite speed.json and the report from the earlier runs",
+    )
+    parser.add_argument("--remark", help="a line on the conditions, printed in the report")
     args = parser.parse_args()
+    if args.report_only:
+        args.only = []
     if args.study not in evaluation.STUDIES:
         print(f"error: unknown study {args.study!r}", file=sys.stderr)
         return 2
     speed_path = args.out / evaluation.SPEED_FILE
-    previous = {}
-    if args.only and speed_path.is_file():
-        previous = {run["label"]: run for run in json.loads(speed_path.read_text())["runs"]}
+    previous, remark = {}, args.remark
+    if args.only is not None and speed_path.is_file():
+        earlier = json.loads(speed_path.read_text())
+        previous = {run["label"]: run for run in earlier["runs"]}
+        remark = remark or earlier.get("remark")
     runs = []
     reference = None
     for name, (label, executor, cpus) in CONFIGURATIONS.items():
         out = args.out / "speed" / _directory_name(label)
-        if args.only and name not in args.only:
+        if args.only is not None and name not in args.only:
             if label not in previous:
                 print(f"error: no earlier measurement of {label!r} in {speed_path}")
                 return 2
-            outcomes = evaluation.episode_outcomes(out / "episodes.csv")
-            reference = reference or outcomes
-            runs.append(previous[label] | {"identical": outcomes == reference})
+            if (out / "episodes.csv").is_file():
+                outcomes = evaluation.episode_outcomes(out / "episodes.csv")
+                reference = reference or outcomes
+                check = {"identical": outcomes == reference, "episode_time_s": _episode_time(out)}
+            else:  # its rows are gone: keep what was measured when they were there
+                check = {}
+            runs.append(previous[label] | check)
             print(f"{label:20s} {runs[-1]['wall_time_s'] / 60:6.1f} min  (earlier run)")
             continue
         shutil.rmtree(out, ignore_errors=True)  # from scratch: nothing skipped
@@ -93,13 +115,18 @@ def main() -> int:
                 "cpus": cpus,
                 "wall_time_s": wall_time,
                 "episodes": len(outcomes),
+                "episode_time_s": _episode_time(out),
                 "identical": outcomes == reference,
             }
         )
         print(f"{label:20s} {wall_time / 60:6.1f} min  same rows: {outcomes == reference}")
     base = runs[0]["wall_time_s"]
-    for run in runs[1:]:
-        print(f"speed-up of {run['label']}: {base / run['wall_time_s']:.2f}×")
+    for run in runs:
+        parallel = run.get("episode_time_s")
+        print(
+            f"{run['label']:20s} speed-up {base / run['wall_time_s']:.2f}×, episode time / "
+            f"wall time {parallel / run['wall_time_s'] if parallel else float('nan'):.2f}"
+        )
     command = (
         f"python benchmarks/study_speed.py --study {args.study} --episodes {args.episodes} "
         f"--seed {args.seed} --out {args.out}"
@@ -112,6 +139,7 @@ def main() -> int:
         "machine": f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}",
         "date": datetime.date.today().isoformat(),
         "runs": runs,
+        "remark": remark,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     speed_path.write_text(json.dumps(speed, indent=2) + "\n")

@@ -209,11 +209,13 @@ class EpisodeTable:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self.rows: list[dict[str, Any]] = []
+        # As written, so that rewriting the file (for a new column) changes no value's text.
+        self._text_rows: list[dict[str, str]] = []
         if path.is_file():
-            with path.open() as file:
-                self.rows = [_parse_row(row) for row in csv.DictReader(file)]
-        self._columns = list(self.rows[0]) if self.rows else None
+            with path.open(newline="") as file:
+                self._text_rows = list(csv.DictReader(file))
+        self.rows: list[dict[str, Any]] = [_parse_row(row) for row in self._text_rows]
+        self._columns = list(self._text_rows[0]) if self._text_rows else None
 
     @property
     def done_keys(self) -> set[str]:
@@ -225,15 +227,15 @@ class EpisodeTable:
         if self._columns is None or new_columns:
             # A column first seen now (e.g. velocity_rmse_mps): rewrite with the union.
             self._columns = [*(self._columns or []), *new_columns]
-            previous = [{k: "" if v is None else str(v) for k, v in r.items()} for r in self.rows]
             temporary = self.path.with_name(self.path.name + ".tmp")
             with temporary.open("w", newline="") as file:
                 writer = csv.DictWriter(file, fieldnames=self._columns, restval="")
                 writer.writeheader()
-                writer.writerows(previous)
+                writer.writerows(self._text_rows)
             os.replace(temporary, self.path)
         with self.path.open("a", newline="") as file:
             csv.DictWriter(file, fieldnames=self._columns, restval="").writerow(text_row)
+        self._text_rows.append(text_row)
         self.rows.append(_parse_row(text_row))
 
 
@@ -246,12 +248,12 @@ TIMING_COLUMNS = frozenset(
 )
 
 
-def episode_outcomes(path: Path) -> dict[str, dict[str, str]]:
-    """An `episodes.csv`'s rows by key, without the timing columns: what must not depend
-    on where or how the episodes ran."""
+def episode_outcomes(path: Path) -> dict[str, dict[str, Any]]:
+    """An `episodes.csv`'s rows by key, parsed, without the timing columns: what must not
+    depend on where or how the episodes ran (compared exactly: the floats are as written)."""
     with path.open(newline="") as file:
         return {
-            row["key"]: {k: v for k, v in row.items() if k not in TIMING_COLUMNS}
+            row["key"]: {k: v for k, v in _parse_row(row).items() if k not in TIMING_COLUMNS}
             for row in csv.DictReader(file)
         }
 
@@ -1073,15 +1075,28 @@ def _speed_section(out: Path) -> str:
         f"The whole study ({speed['episodes']} episodes), measured by "
         f"`{speed['command']}` on {speed['machine']}, {speed['date']}:",
         "",
-        "| executor | CPUs | wall time | speed-up | same rows as 1 worker |",
-        "|---|---|---|---|---|",
+        "| executor | CPUs | wall time | speed-up | episode time / wall time | "
+        "same rows as 1 worker |",
+        "|---|---|---|---|---|---|",
     ]
     base = speed["runs"][0]["wall_time_s"]
     for run in speed["runs"]:
+        episode_time = run.get("episode_time_s")
+        parallel = f"{episode_time / run['wall_time_s']:.2f}" if episode_time else "—"
         lines.append(
             f"| {run['label']} | {run['cpus']} | {run['wall_time_s'] / 60:.1f} min | "
-            f"{base / run['wall_time_s']:.2f}× | {'yes' if run['identical'] else 'NO'} |"
+            f"{base / run['wall_time_s']:.2f}× | {parallel} | "
+            f"{'yes' if run['identical'] else 'NO'} |"
         )
+    lines += [
+        "",
+        "Speed-up: the 1-worker wall time over this one. Episode time / wall time: the "
+        "episodes' own wall times summed, over the run's wall time (how many episodes ran "
+        "at once, on average; unlike the speed-up it does not depend on how fast the "
+        "machine was at the hour of each run).",
+    ]
+    if speed.get("remark"):
+        lines += ["", speed["remark"]]
     return "\n".join(lines) + "\n\n"
 
 

@@ -114,3 +114,17 @@ def test_unknown_study_exits_2(tmp_path):
         timeout=120,
     )
     assert [line.split()[0] for line in listed.stdout.splitlines()] == list(evaluation.STUDIES)
+
+
+def test_a_new_column_rewrites_the_table_without_changing_earlier_values(tmp_path):
+    table = evaluation.EpisodeTable(tmp_path / "episodes.csv")
+    table.append({"key": "a", "evaluations": 10000, "distance_m": 3.25})
+    table.append({"key": "b", "evaluations": 10000, "distance_m": 1.0, "rmse": 0.1})
+    with (tmp_path / "episodes.csv").open() as file:
+        written = {row["key"]: row for row in csv.DictReader(file)}
+    assert written["a"] == {"key": "a", "evaluations": "10000", "distance_m": "3.25", "rmse": ""}
+    assert written["b"]["evaluations"] == "10000"
+    outcomes = evaluation.episode_outcomes(tmp_path / "episodes.csv")
+    assert outcomes["a"] == {"key": "a", "evaluations": 10000.0, "distance_m": 3.25, "rmse": None}
+    again = evaluation.EpisodeTable(tmp_path / "episodes.csv")
+    assert again.done_keys == {"a", "b"} and again.rows[0]["distance_m"] == 3.25
