@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import statistics
 import time
 
@@ -48,9 +49,9 @@ def mpc_step_ms(model, config: MpcConfig, steps: int) -> float:
     return log.extras["mpc_step_ms_median"]
 
 
-def meta_adapter_row(meta: str, steps: int = 60, population: int | None = None) -> None:
+def meta_adapter_row(meta: str, steps: int = 60, planner_options: dict | None = None) -> None:
     """The meta-adapter's step time and adapter + MPC together, per 50 Hz step; with
-    `population`, the shipped CEM with that many sequences per iteration instead."""
+    `planner_options`, the shipped planner with these options changed."""
     from drake_metaloco.controllers import make_controller
     from drake_metaloco.controllers.meta_adapter import MetaController
 
@@ -59,9 +60,9 @@ def meta_adapter_row(meta: str, steps: int = 60, population: int | None = None) 
     except ValueError:
         print(f"no meta-trained model {meta!r}: skipping the adapter row")
         return
-    if population is not None:
+    if planner_options:
         config = controller.mpc.config
-        options = dict(config.planner_options, population=population)
+        options = dict(config.planner_options) | planner_options
         controller = MetaController(
             controller.adapter.meta_model,
             MpcConfig(**(config.to_dict() | {"planner_options": options})),
@@ -93,9 +94,10 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--meta", default="four_conditions", help="meta-trained model")
     parser.add_argument(
-        "--meta-population",
-        type=int,
-        help="also time the meta controller with this CEM population per iteration",
+        "--meta-planner",
+        type=json.loads,
+        help="also time the meta controller with these planner options, as JSON, e.g. "
+        "'{\"iterations\": 3}'",
     )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -133,8 +135,8 @@ def main() -> None:
         print(f"{label:58s} {evaluations:10d} {step:8.1f}ms {bare:8.1f}ms {step / bare:6.2f}")
 
     meta_adapter_row(args.meta)
-    if args.meta_population:
-        meta_adapter_row(args.meta, population=args.meta_population)
+    if args.meta_planner:
+        meta_adapter_row(args.meta, planner_options=args.meta_planner)
 
     log_path = directory / "training_log.csv"
     if log_path.is_file():
