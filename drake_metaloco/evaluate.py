@@ -114,6 +114,11 @@ def _run_task_in_worker(task: EpisodeTask) -> tuple[dict[str, Any], dict | None]
 EXECUTORS = ("local", "ray")
 
 
+def _check_executor(executor: str) -> None:
+    if executor not in EXECUTORS:
+        raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+
+
 def run_tasks(
     tasks: list[EpisodeTask],
     *,
@@ -131,8 +136,7 @@ def run_tasks(
     `workers` CPUs when it is None. Every episode is seeded and single-threaded, so the
     rows do not depend on the executor or the number of workers.
     """
-    if executor not in EXECUTORS:
-        raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+    _check_executor(executor)
     if not tasks:
         return
     bar = tqdm(total=len(tasks), disable=not progress, unit="episode", file=sys.stderr)
@@ -999,8 +1003,7 @@ def evaluate(
     episodes = study.default_episodes if episodes is None else episodes
     if episodes < 1 or workers < 1:
         raise EvaluationError("need --episodes >= 1 and --workers >= 1")
-    if executor not in EXECUTORS:
-        raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+    _check_executor(executor)
     if duration_s is not None and not duration_s > 0:
         raise EvaluationError(f"--duration must be positive, got {duration_s}")
     out = out or Path("results") / study_name
@@ -1026,13 +1029,10 @@ def evaluate(
     wanted = {task.key for task in all_tasks}
     rows = [row for row in table.rows if row["key"] in wanted]
     body, summary = study.report(rows, out)
-    where = (
-        f"Ray at {ray_address}"
-        if executor == "ray" and ray_address
-        else f"a local Ray of {workers} CPU(s)"
-        if executor == "ray"
-        else f"{workers} local worker process(es)"
-    )
+    if executor == "local":
+        where = f"{workers} local worker process(es)"
+    else:
+        where = f"Ray at {ray_address}" if ray_address else f"a local Ray of {workers} CPU(s)"
     summary["wall_time_s_this_run"] = wall_time
     summary["episodes_run_this_run"] = len(tasks)
     report = (
