@@ -70,9 +70,14 @@ class VelocityCommandConfig:
 
 @dataclasses.dataclass
 class Scenario:
-    """Everything that defines an episode except the controller and the seed."""
+    """Everything that defines an episode except the seed.
+
+    `controller` is the one `simulate` uses when none is given (empty: the package
+    default, `expert:default`), e.g. an expert trained for this scenario.
+    """
 
     description: str = ""
+    controller: str = ""
     duration_s: float = 10.0
     plant_config: MultibodyPlantConfig = dataclasses.field(default_factory=default_plant_config)
     friction: FrictionConfig = dataclasses.field(default_factory=FrictionConfig)

@@ -44,6 +44,11 @@ def default_replay_path(scenario_name: str, controller: str) -> Path:
     return Path("outputs") / f"{scenario_name}_{safe_controller}.html"
 
 
+def scenario_controller(scenario: Scenario) -> str:
+    """The controller a scenario runs with by default: its own, else the package's."""
+    return scenario.controller or DEFAULT_CONTROLLER
+
+
 def run(
     *,
     scenario: Scenario,
@@ -149,8 +154,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario-text", help="YAML that overrides the scenario's fields")
     parser.add_argument(
         "--controller",
-        default=DEFAULT_CONTROLLER,
-        help=f"stand, random, expert:NAME|PATH or meta:NAME|PATH (default {DEFAULT_CONTROLLER})",
+        help="stand, random, expert:NAME|PATH or meta:NAME|PATH (default: the scenario's "
+        f"controller, else {DEFAULT_CONTROLLER})",
     )
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
     parser.add_argument("--seed", type=int, default=0)
@@ -176,13 +181,14 @@ def main(argv: list[str] | None = None) -> int:
         scenario = load_scenario(
             args.scenario, filename=args.scenario_file, text=args.scenario_text
         )
+        controller = args.controller or scenario_controller(scenario)
         replay = None
         if not args.no_replay:
-            replay = args.output or default_replay_path(args.scenario, args.controller)
+            replay = args.output or default_replay_path(args.scenario, controller)
         metrics = run(
             scenario=scenario,
             scenario_name=args.scenario,
-            controller=args.controller,
+            controller=controller,
             duration_s=args.duration,
             seed=args.seed,
             replay_path=replay,

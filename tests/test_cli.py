@@ -143,6 +143,21 @@ def test_scenario_file_of_ones_own(tmp_path):
     assert result.returncode == 0, result.stderr
 
 
+def test_scenario_controller_is_the_default_and_the_flag_overrides_it(tmp_path):
+    (tmp_path / "mine.yaml").write_text("still:\n  controller: stand\n")
+    common = ["--scenario-file", "mine.yaml", "--scenario", "still", "--duration", "0.1"]
+    own = simulate(*common, "--no-replay", "--metrics-json", "own.json", cwd=tmp_path)
+    assert own.returncode == 0, own.stderr
+    assert json.loads((tmp_path / "own.json").read_text())["controller"] == "stand"
+    chosen = simulate(*common, "--controller", "random", "--metrics-json", "r.json", cwd=tmp_path)
+    assert chosen.returncode == 0, chosen.stderr
+    assert json.loads((tmp_path / "r.json").read_text())["controller"] == "random"
+    assert (tmp_path / "outputs" / "still_random.html").is_file()
+    broken = simulate(*common, "--scenario-text", "{controller: 'expert:nope'}", cwd=tmp_path)
+    assert broken.returncode == 2 and "nope" in broken.stderr
+    assert "Traceback" not in broken.stderr
+
+
 def test_two_runs_with_one_seed_give_the_same_metrics(tmp_path):
     from drake_metaloco.scenario import load_scenario
     from drake_metaloco.simulate import run
