@@ -23,10 +23,13 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
+from drake_metaloco import robot
 from drake_metaloco.controllers.meta_adapter import META_CONFIG_FILE, META_MODEL_FILE
 from drake_metaloco.controllers.mpc import load_expert, resolve_expert, shipped_experts
 from drake_metaloco.learning.adaptation import AdaptationConfig
+from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.dataset import TransitionDataset
+from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig
 from drake_metaloco.learning.reptile import ReptileConfig, meta_train
 from drake_metaloco.train import DATASET_FILE, git_commit
 
@@ -61,13 +64,20 @@ def run_meta_training(
     config: ReptileConfig,
     *,
     adaptation: AdaptationConfig | None = None,
+    planner_options: dict[str, Any] | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Meta-trains on the experts' data and writes the meta-trained model to `out`."""
+    """Meta-trains on the experts' data and writes the meta-trained model to `out`.
+
+    The meta controller plans like the first expert, with `planner_options` merged over
+    that expert's (e.g. fewer CEM iterations, to leave time for the adapter).
+    """
     if len(set(experts)) != len(experts) or not experts:
         raise MetaTrainingError(f"need distinct experts, got {experts}")
     datasets, directories = load_expert_datasets(experts)
     _, mpc_config = load_expert(directories[0])  # the planner the experts walked with
+    if planner_options:
+        mpc_config = _with_planner_options(mpc_config, planner_options)
     out.mkdir(parents=True, exist_ok=True)
     bar = tqdm(
         total=config.outer_iterations,
@@ -101,7 +111,8 @@ def run_meta_training(
             else ""
         )
         + f" --meta-step {config.meta_step} --latent-dim {config.latent_dim} --seed {config.seed}"
-        f" --out {out}",
+        + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
+        + f" --out {out}",
         "git_commit": git_commit(),
         "wall_time_s": round(wall_time, 1),
         "experts": {name: str(path) for name, path in zip(experts, directories, strict=True)},
@@ -129,6 +140,26 @@ def run_meta_training(
     return provenance
 
 
+def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> MpcConfig:
+    """`mpc_config` with `options` merged over its planner options, checked by building
+    the planner once."""
+    if not isinstance(options, dict):
+        raise MetaTrainingError(f"--planner-options must be a JSON object, got {options!r}")
+    settings = mpc_config.to_dict()
+    settings["planner_options"] = {**settings["planner_options"], **options}
+    try:
+        merged = MpcConfig.from_dict(settings)
+        make_mpc_planner(
+            ForwardModel(ForwardModelConfig(state_dim=34, action_dim=robot.NUM_JOINTS)),
+            merged,
+            robot.action_lower_limits(merged.action_half_range),
+            robot.action_upper_limits(merged.action_half_range),
+        )
+    except (TypeError, ValueError) as error:
+        raise MetaTrainingError(f"invalid --planner-options {options}: {error}") from None
+    return merged
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -153,6 +184,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--meta-step", type=float, default=0.3, help="β, decayed linearly")
     parser.add_argument("--latent-dim", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--planner-options",
+        type=json.loads,
+        default=None,
+        help="the meta controller's planner options as JSON, merged over the first expert's,"
+        " e.g. '{\"iterations\": 3}'",
+    )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -167,7 +205,9 @@ def main(argv: list[str] | None = None) -> int:
             latent_dim=args.latent_dim,
             seed=args.seed,
         )
-        provenance = run_meta_training(args.experts, args.out, config)
+        provenance = run_meta_training(
+            args.experts, args.out, config, planner_options=args.planner_options
+        )
     except (MetaTrainingError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -57,6 +57,18 @@ def test_meta_training_writes_a_model_with_its_provenance(tiny_meta_model):
     assert (tiny_meta_model / "meta_training_log.csv").is_file()
 
 
+def test_planner_options_are_merged_over_the_experts_and_checked(tiny_experts, tmp_path):
+    experts = [str(tiny_experts / "default"), str(tiny_experts / "slippery")]
+    tiny = ReptileConfig(outer_iterations=2, inner_steps=1, inner_batch_size=32)
+    run_meta_training(experts, tmp_path / "fast", tiny, planner_options={"population": 8})
+    settings = json.loads((tmp_path / "fast" / "meta.json").read_text())
+    assert settings["mpc"]["planner_options"] == {"population": 8, "iterations": 1, "horizon": 2}
+    assert "--planner-options" in settings["provenance"]["command"]
+    with pytest.raises(MetaTrainingError, match="invalid --planner-options"):
+        run_meta_training(experts, tmp_path / "bad", tiny, planner_options={"horizon": -1})
+    assert not (tmp_path / "bad").exists()
+
+
 def test_meta_training_refuses_unknown_experts(tmp_path):
     with pytest.raises(MetaTrainingError, match="no expert 'atlantis'"):
         run_meta_training(["atlantis"], tmp_path, ReptileConfig(outer_iterations=1))
