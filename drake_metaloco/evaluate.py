@@ -19,7 +19,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -241,6 +241,21 @@ class EpisodeTable:
             csv.DictWriter(file, fieldnames=self._columns, restval="").writerow(text_row)
         self._text_rows.append(text_row)
         self.rows.append(_parse_row(text_row))
+
+    def remove(self, keys: set[str]) -> int:
+        """Forgets the episodes with these keys (rewritten atomically); returns how many."""
+        kept = [row for row in self._text_rows if row["key"] not in keys]
+        removed = len(self._text_rows) - len(kept)
+        if removed:
+            temporary = self.path.with_name(self.path.name + ".tmp")
+            with temporary.open("w", newline="") as file:
+                writer = csv.DictWriter(file, fieldnames=self._columns, restval="")
+                writer.writeheader()
+                writer.writerows(kept)
+            os.replace(temporary, self.path)
+            self._text_rows = kept
+            self.rows = [_parse_row(row) for row in kept]
+        return removed
 
 
 _TEXT_COLUMNS = ("row", "column", "controller", "scenario", "scenario_text", "key")
@@ -991,11 +1006,13 @@ def evaluate(
     progress: bool = True,
     executor: str = "local",
     ray_address: str | None = None,
+    rerun_rows: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Runs the study's missing episodes and writes its report; returns its summary.
 
     `duration_s` shortens every episode (for quick checks; the paper's are 10 or 20 s).
-    `executor` and `ray_address`: see `run_tasks`.
+    `executor` and `ray_address`: see `run_tasks`. `rerun_rows` (row labels, e.g.
+    "meta-trained") runs those rows' episodes again, e.g. after their model was retrained.
     """
     if study_name not in STUDIES:
         raise EvaluationError(f"unknown study {study_name!r}; valid studies: {', '.join(STUDIES)}")
@@ -1007,14 +1024,26 @@ def evaluate(
     if duration_s is not None and not duration_s > 0:
         raise EvaluationError(f"--duration must be positive, got {duration_s}")
     out = out or Path("results") / study_name
-    (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
-    table = EpisodeTable(out / "episodes.csv")
     all_tasks = [
         dataclasses.replace(task, duration_s=duration_s or task.duration_s)
         for task in study.tasks(episodes, seed)
     ]
-    tasks = [task for task in all_tasks if task.key not in table.done_keys]
-    _check_controllers({task.controller for task in tasks})
+    rows_of_study = list(dict.fromkeys(task.row for task in all_tasks))
+    unknown_rows = [row for row in rerun_rows if row not in rows_of_study]
+    if unknown_rows:
+        raise EvaluationError(
+            f"no row {unknown_rows[0]!r} in study {study_name!r}; valid rows: "
+            + ", ".join(rows_of_study)
+        )
+    (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
+    table = EpisodeTable(out / "episodes.csv")
+    rerun_keys = {task.key for task in all_tasks if task.row in rerun_rows}
+    tasks = [t for t in all_tasks if t.key in rerun_keys or t.key not in table.done_keys]
+    _check_controllers({task.controller for task in tasks})  # before anything is removed
+    if rerun_keys:
+        table.remove(rerun_keys)
+        for key in rerun_keys:
+            (out / SERIES_DIR / series_file_name(key)).unlink(missing_ok=True)
     start = time.perf_counter()
     run_tasks(
         tasks,
@@ -1150,6 +1179,14 @@ def main(argv: list[str] | None = None) -> int:
         help="local (worker processes) or ray (Ray tasks; see --ray-address)",
     )
     parser.add_argument(
+        "--rerun",
+        nargs="+",
+        default=(),
+        metavar="ROW",
+        help="run these rows' episodes again (row labels as in the report, e.g. "
+        "'meta-trained'), e.g. after retraining their model",
+    )
+    parser.add_argument(
         "--ray-address",
         help="an existing Ray cluster, e.g. ray://head:10001 or auto (default: start a local "
         "Ray with --workers CPUs)",
@@ -1171,6 +1208,7 @@ def main(argv: list[str] | None = None) -> int:
             duration_s=args.duration,
             executor=args.executor,
             ray_address=args.ray_address,
+            rerun_rows=args.rerun,
         )
     except (EvaluationError, ScenarioError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)

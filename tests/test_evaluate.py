@@ -50,6 +50,21 @@ def test_a_study_writes_its_report_and_skips_done_episodes(tmp_path):
         "velocity_tracking", episodes=3, out=out, workers=1, duration_s=0.3, progress=False
     )
     assert more["episodes_run_this_run"] == 2
+    row = rows[0]["row"]
+    with pytest.raises(evaluation.EvaluationError, match=f"valid rows: {row}"):
+        evaluation.evaluate("velocity_tracking", episodes=3, out=out, rerun_rows=["nope"])
+    assert len(evaluation.episode_outcomes(out / "episodes.csv")) == 6
+    rerun = evaluation.evaluate(
+        "velocity_tracking",
+        episodes=3,
+        out=out,
+        workers=1,
+        duration_s=0.3,
+        progress=False,
+        rerun_rows=[row],
+    )
+    assert rerun["episodes_run_this_run"] == 6
+    assert len(evaluation.episode_outcomes(out / "episodes.csv")) == 6
 
 
 @needs_default_expert
