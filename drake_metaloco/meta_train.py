@@ -110,7 +110,8 @@ def run_meta_training(
             if config.latent_learning_rate is not None
             else ""
         )
-        + f" --meta-step {config.meta_step} --latent-dim {config.latent_dim} --seed {config.seed}"
+        + f" --meta-step {config.meta_step} --latent-dim {config.latent_dim}"
+        + f" --loss-units {config.loss_units} --seed {config.seed}"
         + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
         + f" --out {out}",
         "git_commit": git_commit(),
@@ -183,6 +184,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--meta-step", type=float, default=0.3, help="β, decayed linearly")
     parser.add_argument("--latent-dim", type=int, default=10)
+    parser.add_argument(
+        "--loss-units",
+        choices=("pooled", "condition"),
+        default="pooled",
+        help="measure each condition's error in the shared normalisation (pooled, the "
+        "authors') or in the condition's own spread per state entry (condition)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--planner-options",
@@ -203,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
             latent_learning_rate=args.latent_lr,
             meta_step=args.meta_step,
             latent_dim=args.latent_dim,
+            loss_units=args.loss_units,
             seed=args.seed,
         )
         provenance = run_meta_training(

@@ -56,6 +56,10 @@ META_MODEL_FILE_FORMAT = "drake_metaloco.meta_model"
 META_MODEL_FILE_VERSION = 1
 
 InnerOptimizerName = Literal["adam", "sgd"]
+LossUnits = Literal["pooled", "condition"]
+#: With ``loss_units="condition"``, a state entry that barely changes in one condition (a
+#: locked joint's velocity) is weighted as if its spread were this fraction of the pooled.
+MIN_CONDITION_SPREAD = 0.2
 #: ``progress(iteration, info)``; info has condition, loss (mean inner loss), meta_step.
 ProgressCallback = Callable[[int, Mapping[str, Any]], None]
 TaskData = TransitionDataset | TransitionArrays | tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -82,6 +86,7 @@ class ReptileConfig:
     latent_dim: int = 10
     latent_init_std: float = 1.0
     interpolate_latents: bool = False
+    loss_units: LossUnits = "pooled"
     seed: int = 0
     log_every: int = 100
 
@@ -96,6 +101,8 @@ class ReptileConfig:
             raise ValueError("learning rates must be positive")
         if not 0.0 < self.meta_step <= 1.0:
             raise ValueError(f"meta_step must be in (0, 1], got {self.meta_step}")
+        if self.loss_units not in ("pooled", "condition"):
+            raise ValueError(f"loss_units must be 'pooled' or 'condition', got {self.loss_units!r}")
         if self.latent_dim < 1 or self.latent_init_std < 0.0 or self.log_every < 1:
             raise ValueError(f"invalid latent size, init std or log interval in {self}")
 
@@ -371,6 +378,7 @@ class _Task:
     targets: Tensor
     heldout_inputs: Tensor
     heldout_targets: Tensor
+    loss_weights: Tensor | None = None  # per state entry; None: plain mean squared error
 
 
 def meta_train(
@@ -416,6 +424,9 @@ def meta_train(
         _prepare(model, train, test, device)
         for train, test in zip(train_arrays, heldout_arrays, strict=True)
     ]
+    if config.loss_units == "condition":
+        for task in tasks:
+            task.loss_weights = condition_loss_weights(task.targets)
 
     meta_weights = [parameter.detach() for parameter in model.parameters()]
     working = [weight.clone().requires_grad_(True) for weight in meta_weights]
@@ -444,7 +455,7 @@ def meta_train(
         for _ in range(config.inner_steps):
             inputs, targets = _minibatch(task, config.inner_batch_size, generator)
             prediction = normalized_mlp(working, with_latent(inputs, latent))
-            loss = functional.mse_loss(prediction, targets)
+            loss = _task_loss(prediction, targets, task.loss_weights)
             optimizer.step(torch.autograd.grad(loss, trainable))
             loss_sum += loss.detach()
         step = meta_step_size(iteration, config)
@@ -488,6 +499,20 @@ def meta_train(
         }
     }
     return MetaModel(model, latents.detach(), names, metadata)
+
+
+def condition_loss_weights(targets: Tensor) -> Tensor:
+    """Per state entry, 1 / (the condition's spread in pooled units)²: the weights that
+    turn the pooled squared error into the condition's own z-scored one. Spreads are
+    floored at ``MIN_CONDITION_SPREAD`` (weights at most 25)."""
+    spread = targets.std(dim=0) if targets.shape[0] > 1 else torch.ones(targets.shape[1])
+    return spread.clamp(min=MIN_CONDITION_SPREAD).to(targets).pow(-2)
+
+
+def _task_loss(prediction: Tensor, targets: Tensor, weights: Tensor | None) -> Tensor:
+    if weights is None:
+        return functional.mse_loss(prediction, targets)
+    return ((prediction - targets).square() * weights).mean()
 
 
 def _split(
@@ -618,7 +643,7 @@ def _evaluate(
         for _ in range(config.inner_steps):
             inputs, targets = _minibatch(task, config.inner_batch_size, generator)
             prediction = normalized_mlp(working, with_latent(inputs, latent))
-            loss = functional.mse_loss(prediction, targets)
+            loss = _task_loss(prediction, targets, task.loss_weights)
             optimizer.step(torch.autograd.grad(loss, optimizer.parameters))
         result["heldout_loss_adapted"][name] = _mean_loss(
             working, latent, task.heldout_inputs, task.heldout_targets

@@ -255,6 +255,7 @@ def test_inner_sgd_is_plain_gradient_descent():
         {"meta_step": 1.5},
         {"inner_learning_rate": -1.0},
         {"latent_dim": 0},
+        {"loss_units": "mine"},
     ],
 )
 def test_invalid_configs_are_refused(settings):
@@ -279,3 +280,50 @@ def test_mismatched_inputs_are_refused():
     ):
         with pytest.raises(ValueError):
             MetaModel(model, latents, names)
+
+
+def test_condition_loss_weights_are_inverse_squared_spreads_with_a_floor():
+    from drake_metaloco.learning.reptile import MIN_CONDITION_SPREAD, condition_loss_weights
+
+    targets = torch.randn(5000, 3, generator=torch.Generator().manual_seed(0))
+    targets *= torch.tensor([1.0, 0.5, 0.01])
+    weights = condition_loss_weights(targets)
+    assert weights[0] == pytest.approx(1.0, rel=0.05)
+    assert weights[1] == pytest.approx(4.0, rel=0.05)
+    assert weights[2] == pytest.approx(MIN_CONDITION_SPREAD**-2)
+
+
+def test_condition_units_fit_what_barely_moves_in_one_condition():
+    """Task 1's entry 0 changes about 10 times less than task 0's: a small network, which
+    cannot fit everything, neglects it in pooled units and not in the task's own."""
+
+    def arrays(small: bool, rows: int, seed: int) -> TransitionArrays:
+        rng = np.random.default_rng(seed)
+        states = rng.normal(size=(rows, 4))
+        actions = rng.uniform(-1.0, 1.0, size=(rows, 2))
+        rates = states @ STATE_MATRIX.T + actions @ ACTION_MATRIX.T
+        if small:
+            rates[:, 0] = 0.1 * (np.tanh(2.0 * states[:, 1]) * states[:, 2] - actions[:, 0])
+        next_states = states + DT * rates
+        return TransitionArrays(*(a.astype(np.float32) for a in (states, actions, next_states)))
+
+    data = [arrays(False, 3000, 0), arrays(True, 3000, 1)]
+    test = arrays(True, 1000, 2)
+    errors = {}
+    for units in ("pooled", "condition"):
+        config = ReptileConfig(
+            outer_iterations=1000,
+            inner_steps=5,
+            inner_batch_size=128,
+            latent_dim=2,
+            inner_optimizer="adam",
+            inner_learning_rate=3e-3,
+            loss_units=units,
+        )
+        meta_model = meta_train(data, config, hidden_sizes=(16,))
+        states, actions, next_states = (torch.as_tensor(a) for a in test)
+        with torch.no_grad():
+            predicted = meta_model.model(states, actions, meta_model.latent(1))
+        truth = next_states[:, 0] - states[:, 0]
+        errors[units] = float((predicted[:, 0] - next_states[:, 0]).square().mean() / truth.var())
+    assert errors["condition"] < 0.5 * errors["pooled"], errors
