@@ -403,6 +403,39 @@ def _expert_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str
     return "\n".join(lines), summary
 
 
+AMPUTATION_EXPERT = "expert:amputation"
+AMPUTATION_ROWS = (("default expert", DEFAULT_EXPERT), ("amputation expert", AMPUTATION_EXPERT))
+
+
+def _amputation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(label, "amputation", controller, "amputation", s)
+        for label, controller in AMPUTATION_ROWS
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _amputation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    lines = [
+        "| controller | success, distance | time before the fall (s) | paper |",
+        "|---|---|---|---|",
+    ]
+    summary = {}
+    for label, _ in AMPUTATION_ROWS:
+        cell = groups.get((label, "amputation"))
+        if not cell:
+            continue
+        up = mean_std(row["duration_s"] for row in cell)  # an episode ends at its fall
+        summary[label] = cell_summary(cell) | {"time_up_mean_s": up[0], "time_up_std_s": up[1]}
+        paper = PAPER_EXPERT["amputation"] if label == "default expert" else "—"
+        lines.append(
+            f"| {label} | {format_cell(summary[label])} | {up[0]:.1f} ± {up[1]:.1f} | {paper} |"
+        )
+    _bar_plot(summary, out / "distance_on_three_legs.png", "front-right lower leg missing, 10 s")
+    return "\n".join(lines), summary
+
+
 def _ablation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
     return [
         EpisodeTask(label, "default", controller, "default", s)
@@ -936,6 +969,15 @@ STUDIES: dict[str, Study] = {
             _expert_tasks,
             _expert_report,
             records_evaluation_of=(DEFAULT_EXPERT,),
+        ),
+        Study(
+            "amputation",
+            "three legs: the default expert vs the expert trained without its front-right "
+            "lower leg",
+            10,
+            _amputation_tasks,
+            _amputation_report,
+            records_evaluation_of=(AMPUTATION_EXPERT,),
         ),
         Study(
             "sampling_ablation",

@@ -1,6 +1,6 @@
 # Named scenarios for `python -m drake_metaloco.simulate --scenario NAME`.
 # Each entry is a drake_metaloco.scenario.Scenario; omitted fields take its defaults
-# (10 s, SAP at 4 ms, friction 0.8, command 0.5 m/s).
+# (10 s, SAP at 4 ms, friction 0.8, command 0.5 m/s, controller expert:default).
 
 default:
   description: "Flat ground, friction 0.8, commanded forward velocity 0.5 m/s."
@@ -37,6 +37,8 @@ damaged_motor:
 
 amputation:
   description: "Front-right lower leg missing from the start: walking on three legs."
+  # The default expert falls within a second on three legs; this one was trained so.
+  controller: "expert:amputation"
   amputations:
     - {leg: front_right, start_s: 0.0}
 
