@@ -1,12 +1,16 @@
 """MPC step time in the diagram vs bare batched forward passes, and training wall time.
 
-    python benchmarks/mpc_speed.py [--expert default] [--threads 2]
+    python benchmarks/mpc_speed.py [--expert default] [--threads 2] [--repeats 3]
 
 For the shipped planner and for random shooting at (N_pop, H) = (1000, 10), (2000, 15),
 (10 000, 25): the MPC LeafSystem's median step time in a default-scenario episode, next
 to the median time of the same H batched forward passes of N rows through the bare MLP,
 and their ratio (planner overhead = ratio − 1). Then the shipped expert's training wall
 time per episode, from its training log.
+
+This machine's speed drifts from minute to minute, so each configuration is measured
+`--repeats` times, the MPC episode and the bare passes one right after the other; the
+table gives the medians over the repeats and the range of the ratio.
 """
 
 from __future__ import annotations
@@ -92,6 +96,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--expert", default="default")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=3, help="measurements per row")
     parser.add_argument("--meta", default="four_conditions", help="meta-trained model")
     parser.add_argument(
         "--meta-planner",
@@ -119,7 +124,7 @@ def main() -> None:
         configurations.append((f"random shooting {population} x {horizon}", config, steps))
     print(
         f"{'configuration':58s} {'rows/step':>10s} {'MPC step':>10s} {'bare MLP':>10s} "
-        f"{'ratio':>6s}"
+        f"{'ratio':>6s}  ratio range"
     )
     for label, config, steps in configurations:
         controller = MpcController(model, config)
@@ -130,9 +135,16 @@ def main() -> None:
         else:
             rows = config.planner_options["num_sequences"]
             passes = config.planner_options["horizon"]
-        step = mpc_step_ms(model, config, steps)
-        bare = bare_forward_ms(model, rows, passes)
-        print(f"{label:58s} {evaluations:10d} {step:8.1f}ms {bare:8.1f}ms {step / bare:6.2f}")
+        steps_ms, bare_ms = [], []
+        for _ in range(max(1, args.repeats)):
+            steps_ms.append(mpc_step_ms(model, config, steps))
+            bare_ms.append(bare_forward_ms(model, rows, passes))
+        ratios = [step / bare for step, bare in zip(steps_ms, bare_ms, strict=True)]
+        print(
+            f"{label:58s} {evaluations:10d} {statistics.median(steps_ms):8.1f}ms "
+            f"{statistics.median(bare_ms):8.1f}ms {statistics.median(ratios):6.2f}  "
+            f"{min(ratios):.2f}–{max(ratios):.2f}"
+        )
 
     meta_adapter_row(args.meta)
     if args.meta_planner:
