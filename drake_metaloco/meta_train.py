@@ -95,6 +95,7 @@ def run_meta_training(
         bar.set_postfix({name: f"{value:.3g}" for name, value in losses.items()})
         bar.refresh()
 
+    commit = git_commit()  # the code that runs, read before a long run lets HEAD move
     start = time.perf_counter()
     meta_model = meta_train(datasets, config, condition_names=experts, progress=report)
     wall_time = time.perf_counter() - start
@@ -114,7 +115,7 @@ def run_meta_training(
         + f" --loss-units {config.loss_units} --seed {config.seed}"
         + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
         + f" --out {out}",
-        "git_commit": git_commit(),
+        "git_commit": commit,
         "wall_time_s": round(wall_time, 1),
         "experts": {name: str(path) for name, path in zip(experts, directories, strict=True)},
         "transitions": {name: len(d) for name, d in zip(experts, datasets, strict=True)},
