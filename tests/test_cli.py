@@ -143,6 +143,16 @@ def test_scenario_file_of_ones_own(tmp_path):
     assert result.returncode == 0, result.stderr
 
 
+def test_every_scenario_controller_is_shipped():
+    from drake_metaloco.controllers import make_controller
+    from drake_metaloco.scenario import load_scenario
+
+    named = {name: load_scenario(name).controller for name in scenario_names()}
+    assert named["amputation"] == "expert:amputation"  # the default expert falls on three legs
+    for controller in filter(None, named.values()):
+        make_controller(controller)
+
+
 def test_scenario_controller_is_the_default_and_the_flag_overrides_it(tmp_path):
     (tmp_path / "mine.yaml").write_text("still:\n  controller: stand\n")
     common = ["--scenario-file", "mine.yaml", "--scenario", "still", "--duration", "0.1"]
