@@ -112,7 +112,9 @@ def run_meta_training(
             else ""
         )
         + f" --meta-step {config.meta_step} --latent-dim {config.latent_dim}"
-        + f" --loss-units {config.loss_units} --seed {config.seed}"
+        + f" --loss-units {config.loss_units}"
+        + (" --condition-outputs" if config.condition_outputs else "")
+        + f" --seed {config.seed}"
         + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
         + f" --out {out}",
         "git_commit": commit,
@@ -192,6 +194,12 @@ def main(argv: list[str] | None = None) -> int:
         help="measure each condition's error in the shared normalisation (pooled, the "
         "authors') or in the condition's own spread per state entry (condition)",
     )
+    parser.add_argument(
+        "--condition-outputs",
+        action="store_true",
+        help="give each condition its own output normalisation (its Δs mean and spread), "
+        "stored with its latent",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--planner-options",
@@ -213,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
             meta_step=args.meta_step,
             latent_dim=args.latent_dim,
             loss_units=args.loss_units,
+            condition_outputs=args.condition_outputs,
             seed=args.seed,
         )
         provenance = run_meta_training(

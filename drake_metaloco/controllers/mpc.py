@@ -114,7 +114,7 @@ class MpcController(JointTargetController):
         latent = None
         if self._adaptive:
             adapted = self._adapted_model_port.Eval(context)
-            load_parameters_into(self._model, adapted.parameters)
+            load_parameters_into(self._model, adapted.parameters, adapted.delta_normalization)
             latent = adapted.latent.to(self._device)
         action = self._planner.plan(
             observation, torch.tensor(history, dtype=torch.float32), command, latent=latent

@@ -95,17 +95,28 @@ class AdaptationResult:
     latent: Tensor
     adapted_loss: float
     transitions: int
+    #: The condition's Δs normalisation (mean, std) for a meta model with condition
+    #: outputs (``MetaModel.delta_normalization``); None: the shared one of θ*.
+    delta_normalization: tuple[Tensor, Tensor] | None = None
 
 
-def load_parameters_into(model: ForwardModel, parameters: Mapping[str, Tensor]) -> ForwardModel:
+def load_parameters_into(
+    model: ForwardModel,
+    parameters: Mapping[str, Tensor],
+    delta_normalization: tuple[Tensor, Tensor] | None = None,
+) -> ForwardModel:
     """Copy adapted weights into ``model`` (a working copy the planner uses), in place.
 
-    The normalisation buffers are not touched: they are θ*'s, shared by adapted models.
+    The input normalisation is θ*'s, shared by adapted models; ``delta_normalization``
+    (a condition's own, see ``AdaptationResult``) replaces the Δs one when given.
     Raises ``KeyError`` for a missing weight. Returns ``model``.
     """
     with torch.no_grad():
         for name, parameter in model.named_parameters():
             parameter.copy_(parameters[name])
+        if delta_normalization is not None:
+            model.delta_mean.copy_(delta_normalization[0])
+            model.delta_std.copy_(delta_normalization[1])
     return model
 
 
@@ -137,6 +148,8 @@ class MetaAdapter:
         self._names = [name for name, _ in model.named_parameters()]
         self._meta_weights = [parameter.detach() for parameter in model.parameters()]
         self._latents = meta_model.latents.detach().to(self._device, torch.float32)
+        self._output_shift = meta_model.output_shift
+        self._output_scale = meta_model.output_scale
         self._working = [weight.clone().requires_grad_(True) for weight in self._meta_weights]
         self._latent = torch.zeros(model.config.latent_dim, device=self._device)
         self._latent.requires_grad_(True)
@@ -192,6 +205,7 @@ class MetaAdapter:
                 latent=self._latents[index].clone(),
                 adapted_loss=math.nan,
                 transitions=0,
+                delta_normalization=self._delta_normalization(index),
             )
         losses = self._condition_losses(inputs, targets)
         likelihoods = self.likelihoods(losses)
@@ -206,7 +220,14 @@ class MetaAdapter:
             latent=latent,
             adapted_loss=adapted_loss,
             transitions=rows,
+            delta_normalization=self._delta_normalization(index),
         )
+
+    def _delta_normalization(self, index: int) -> tuple[Tensor, Tensor] | None:
+        if not self.meta_model.has_condition_outputs:
+            return None
+        mean, std = self.meta_model.delta_normalization(index)
+        return mean.detach().clone(), std.detach().clone()
 
     def _window(
         self, states: ArrayLike, actions: ArrayLike, next_states: ArrayLike
@@ -248,6 +269,9 @@ class MetaAdapter:
                 dim=-1,
             )
             prediction = normalized_mlp(self._meta_weights, batched)
+            if self._output_shift is not None and self._output_scale is not None:
+                # Each condition's output in the shared units the targets are in.
+                prediction = self._output_shift[:, None] + self._output_scale[:, None] * prediction
             return (prediction - targets).square().mean(dim=(1, 2))
 
     def _inner_loop(
@@ -255,6 +279,8 @@ class MetaAdapter:
     ) -> tuple[list[Tensor], Tensor, float]:
         """``inner_steps`` optimiser steps from (θ*, C_index) on the window."""
         config = self.config
+        if self._output_shift is not None and self._output_scale is not None:
+            targets = (targets - self._output_shift[index]) / self._output_scale[index]
         weights: list[Tensor] = self._working if config.adapt_weights else self._meta_weights
         with torch.no_grad():
             if config.adapt_weights:

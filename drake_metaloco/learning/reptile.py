@@ -87,6 +87,7 @@ class ReptileConfig:
     latent_init_std: float = 1.0
     interpolate_latents: bool = False
     loss_units: LossUnits = "pooled"
+    condition_outputs: bool = False
     seed: int = 0
     log_every: int = 100
 
@@ -258,9 +259,20 @@ class MetaModel:
     latents: Tensor
     condition_names: tuple[str, ...]
     metadata: dict[str, Any] = field(default_factory=dict)
+    #: (N, state_dim) each condition's output normalisation in the model's z-scored Δs
+    #: units: its network output o means the z-scored Δs shift + scale · o. None: shared.
+    output_shift: Tensor | None = None
+    output_scale: Tensor | None = None
 
     def __post_init__(self) -> None:
         self.condition_names = tuple(str(name) for name in self.condition_names)
+        if (self.output_shift is None) != (self.output_scale is None):
+            raise ValueError("output_shift and output_scale come together or not at all")
+        expected = (self.latents.shape[0], self.model.config.state_dim)
+        for name in ("output_shift", "output_scale"):
+            value = getattr(self, name)
+            if value is not None and tuple(value.shape) != expected:
+                raise ValueError(f"{name} must have shape {expected}, got {tuple(value.shape)}")
         latent_dim = self.model.config.latent_dim
         if latent_dim < 1:
             raise ValueError("a meta model needs a forward model with latent_dim > 0")
@@ -295,10 +307,27 @@ class MetaModel:
         """The latent vector C_i of one condition (a view: do not modify in place)."""
         return self.latents[self.condition_index(condition)]
 
+    @property
+    def has_condition_outputs(self) -> bool:
+        """Whether every condition has its own output normalisation."""
+        return self.output_shift is not None
+
+    def delta_normalization(self, condition: int | str) -> tuple[Tensor, Tensor]:
+        """(mean, std) of Δs that a ``ForwardModel`` with this condition's latent uses."""
+        model = self.model
+        if self.output_shift is None or self.output_scale is None:
+            return model.delta_mean, model.delta_std
+        index = self.condition_index(condition)
+        shift, scale = self.output_shift[index], self.output_scale[index]
+        return model.delta_mean + model.delta_std * shift, model.delta_std * scale
+
     def to(self, device: str | torch.device) -> MetaModel:
-        """Move weights and latents to ``device`` (in place; returns self)."""
+        """Move weights, latents and output normalisations to ``device`` (in place)."""
         self.model.to(device)
         self.latents = self.latents.to(device)
+        if self.output_shift is not None and self.output_scale is not None:
+            self.output_shift = self.output_shift.to(device)
+            self.output_scale = self.output_scale.to(device)
         return self
 
     def save(self, path: str | os.PathLike) -> None:
@@ -315,6 +344,12 @@ class MetaModel:
                 "model_config": config,
                 "state_dict": {name: value.detach().cpu() for name, value in state_dict.items()},
                 "latents": self.latents.detach().cpu().clone(),
+                "output_shift": None
+                if self.output_shift is None
+                else self.output_shift.detach().cpu().clone(),
+                "output_scale": None
+                if self.output_scale is None
+                else self.output_scale.detach().cpu().clone(),
                 "condition_names": list(self.condition_names),
                 "metadata": metadata,
             },
@@ -351,15 +386,25 @@ class MetaModel:
             latents = contents["latents"]
             if not isinstance(latents, Tensor):
                 raise TypeError("latents are not a tensor")
+            shift, scale = contents.get("output_shift"), contents.get("output_scale")
+            if not all(value is None or isinstance(value, Tensor) for value in (shift, scale)):
+                raise TypeError("output normalisations are not tensors")
             meta_model = cls(
                 model,
                 latents.float(),
                 tuple(contents["condition_names"]),
                 dict(contents.get("metadata") or {}),
+                output_shift=None if shift is None else shift.float(),
+                output_scale=None if scale is None else scale.float(),
             )
         except (KeyError, TypeError, ValueError, RuntimeError) as error:
             raise ValueError(f"{path}: inconsistent meta-model file: {error}") from error
         tensors = [*model.state_dict().values(), meta_model.latents]
+        tensors += [
+            value
+            for value in (meta_model.output_shift, meta_model.output_scale)
+            if value is not None
+        ]
         if not all(
             bool(torch.isfinite(value).all()) for value in tensors if value.is_floating_point()
         ):
@@ -424,6 +469,16 @@ def meta_train(
         _prepare(model, train, test, device)
         for train, test in zip(train_arrays, heldout_arrays, strict=True)
     ]
+    output_shift = output_scale = None
+    if config.condition_outputs:
+        shifts, scales = [], []
+        for task in tasks:
+            shift, scale = condition_output_normalization(task.targets)
+            task.targets = (task.targets - shift) / scale
+            task.heldout_targets = (task.heldout_targets - shift) / scale
+            shifts.append(shift)
+            scales.append(scale)
+        output_shift, output_scale = torch.stack(shifts), torch.stack(scales)
     if config.loss_units == "condition":
         for task in tasks:
             task.loss_weights = condition_loss_weights(task.targets)
@@ -498,7 +553,14 @@ def meta_train(
             **evaluation,
         }
     }
-    return MetaModel(model, latents.detach(), names, metadata)
+    return MetaModel(
+        model,
+        latents.detach(),
+        names,
+        metadata,
+        output_shift=output_shift,
+        output_scale=output_scale,
+    )
 
 
 def condition_loss_weights(targets: Tensor) -> Tensor:
@@ -507,6 +569,15 @@ def condition_loss_weights(targets: Tensor) -> Tensor:
     floored at ``MIN_CONDITION_SPREAD`` (weights at most 25)."""
     spread = targets.std(dim=0) if targets.shape[0] > 1 else torch.ones(targets.shape[1])
     return spread.clamp(min=MIN_CONDITION_SPREAD).to(targets).pow(-2)
+
+
+def condition_output_normalization(targets: Tensor) -> tuple[Tensor, Tensor]:
+    """A condition's (shift, scale) per state entry, in pooled z-scored Δs units: its
+    mean and spread, the spread floored at ``MIN_CONDITION_SPREAD``."""
+    if targets.shape[0] < 2:
+        width = targets.shape[1]
+        return torch.zeros(width).to(targets), torch.ones(width).to(targets)
+    return targets.mean(dim=0), targets.std(dim=0).clamp(min=MIN_CONDITION_SPREAD)
 
 
 def _task_loss(prediction: Tensor, targets: Tensor, weights: Tensor | None) -> Tensor:

@@ -243,3 +243,87 @@ def test_real_sizes_run_and_return_the_right_shapes():
     assert result.likelihoods.shape == (4,) and result.latent.shape == (10,)
     assert result.parameters["layers.0.weight"].shape == (256, 56)
     assert math.isfinite(result.adapted_loss)
+
+
+@pytest.fixture(scope="module")
+def condition_output_model() -> MetaModel:
+    data = [task_arrays(theta, 2000, seed) for seed, theta in enumerate(THETAS)]
+    config = ReptileConfig(
+        outer_iterations=400,
+        inner_steps=10,
+        inner_batch_size=128,
+        latent_dim=4,
+        log_every=100,
+        condition_outputs=True,
+    )
+    return meta_train(data, config, hidden_sizes=(32, 32))
+
+
+def test_with_condition_outputs_the_right_task_is_picked_and_planned_with(
+    condition_output_model,
+):
+    meta_model = condition_output_model
+    assert meta_model.has_condition_outputs
+    adapter = MetaAdapter(meta_model)
+    model = working_copy(meta_model)
+    for index, theta in enumerate(THETAS):
+        window = task_arrays(theta, 5, 2000 + index)
+        states, actions, next_states = tensors(window)
+        losses = adapter.condition_losses(*window)
+        assert int(torch.argmin(losses)) == index, (theta, losses)
+        # The score is the shared-units error of the model the planner gets for condition i.
+        pooled_std = meta_model.model.delta_std
+        for i in range(len(THETAS)):
+            load_parameters_into(
+                model, dict(meta_model.model.named_parameters()), meta_model.delta_normalization(i)
+            )
+            with torch.no_grad():
+                predicted = model(states, actions, meta_model.latents[i])
+            error = ((predicted - next_states) / pooled_std).square().mean()
+            torch.testing.assert_close(losses[i], error, rtol=1e-4, atol=1e-6)
+        result = adapter.adapt(*window)
+        assert result.condition_index == index
+        expected_mean, expected_std = meta_model.delta_normalization(index)
+        torch.testing.assert_close(result.delta_normalization[0], expected_mean)
+        torch.testing.assert_close(result.delta_normalization[1], expected_std)
+        load_parameters_into(model, result.parameters, result.delta_normalization)
+        with torch.no_grad():
+            adapted = float(model.loss(states, actions, next_states, result.latent))
+        assert adapted == pytest.approx(result.adapted_loss, rel=1e-4)
+
+
+def test_condition_outputs_fit_better_than_shared_ones_where_a_task_moves_little():
+    """Two tasks, one moving ten times less: with its own output normalisation a small
+    network predicts the quiet task's state changes better."""
+
+    def arrays(scale: float, rows: int, seed: int) -> TransitionArrays:
+        rng = np.random.default_rng(seed)
+        states = rng.normal(size=(rows, 4))
+        actions = rng.uniform(-1.0, 1.0, size=(rows, 2))
+        rates = scale * (np.tanh(states @ STATE_MATRIX.T) + actions @ ACTION_MATRIX.T)
+        next_states = states + DT * rates
+        return TransitionArrays(*(a.astype(np.float32) for a in (states, actions, next_states)))
+
+    data = [arrays(1.0, 3000, 0), arrays(0.1, 3000, 1)]
+    states, actions, next_states = tensors(arrays(0.1, 1000, 2))
+    errors = {}
+    for outputs in (False, True):
+        config = ReptileConfig(
+            outer_iterations=1500,
+            inner_steps=5,
+            inner_batch_size=128,
+            latent_dim=2,
+            inner_learning_rate=3e-3,
+            condition_outputs=outputs,
+        )
+        meta_model = meta_train(data, config, hidden_sizes=(16,))
+        model = working_copy(meta_model)
+        load_parameters_into(
+            model, dict(meta_model.model.named_parameters()), meta_model.delta_normalization(1)
+        )
+        with torch.no_grad():
+            predicted = model(states, actions, meta_model.latent(1))
+        errors[outputs] = float(
+            (predicted - next_states).square().mean() / (next_states - states).var()
+        )
+    assert errors[True] < 0.5 * errors[False], errors

@@ -327,3 +327,37 @@ def test_condition_units_fit_what_barely_moves_in_one_condition():
         truth = next_states[:, 0] - states[:, 0]
         errors[units] = float((predicted[:, 0] - next_states[:, 0]).square().mean() / truth.var())
     assert errors["condition"] < 0.5 * errors["pooled"], errors
+
+
+def test_condition_outputs_round_trip_and_are_checked(tmp_path):
+    data = [task_arrays(theta, 400, seed) for seed, theta in enumerate(THETAS[:2])]
+    config = ReptileConfig(
+        outer_iterations=4, inner_steps=1, inner_batch_size=64, latent_dim=2, condition_outputs=True
+    )
+    meta_model = meta_train(data, config, hidden_sizes=(8,))
+    assert meta_model.output_shift.shape == meta_model.output_scale.shape == (2, 4)
+    assert bool((meta_model.output_scale > 0).all())
+    meta_model.save(tmp_path / "m.pt")
+    loaded = MetaModel.load(tmp_path / "m.pt")
+    for condition in (0, 1):
+        for mine, theirs in zip(
+            meta_model.delta_normalization(condition),
+            loaded.delta_normalization(condition),
+            strict=True,
+        ):
+            torch.testing.assert_close(mine, theirs)
+    with pytest.raises(ValueError, match="output_shift must have shape"):
+        MetaModel(
+            meta_model.model,
+            meta_model.latents,
+            meta_model.condition_names,
+            output_shift=torch.zeros(3, 4),
+            output_scale=torch.ones(3, 4),
+        )
+    with pytest.raises(ValueError, match="come together"):
+        MetaModel(
+            meta_model.model,
+            meta_model.latents,
+            meta_model.condition_names,
+            output_shift=torch.zeros(2, 4),
+        )
