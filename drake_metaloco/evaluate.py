@@ -407,12 +407,19 @@ AMPUTATION_EXPERT = "expert:amputation"
 AMPUTATION_ROWS = (("default expert", DEFAULT_EXPERT), ("amputation expert", AMPUTATION_EXPERT))
 
 
-def _amputation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+def _one_scenario_tasks(
+    rows: Iterable[tuple[str, str]], scenario: str, episodes: int, seed: int
+) -> list[EpisodeTask]:
+    """Each (label, controller) row in one scenario, its column, over the study's seeds."""
     return [
-        EpisodeTask(label, "amputation", controller, "amputation", s)
-        for label, controller in AMPUTATION_ROWS
+        EpisodeTask(label, scenario, controller, scenario, s)
+        for label, controller in rows
         for s in _seeds(seed, episodes)
     ]
+
+
+def _amputation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return _one_scenario_tasks(AMPUTATION_ROWS, "amputation", episodes, seed)
 
 
 def _amputation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
@@ -437,14 +444,8 @@ def _amputation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict
 
 
 def _ablation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
-    return [
-        EpisodeTask(label, "default", controller, "default", s)
-        for label, controller in (
-            ("constrained", DEFAULT_EXPERT),
-            ("unconstrained", "expert:default_unconstrained"),
-        )
-        for s in _seeds(seed, episodes)
-    ]
+    rows = (("constrained", DEFAULT_EXPERT), ("unconstrained", "expert:default_unconstrained"))
+    return _one_scenario_tasks(rows, "default", episodes, seed)
 
 
 def _ablation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
@@ -584,11 +585,7 @@ PLANNER_EXPERTS = (
 
 
 def _planner_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
-    return [
-        EpisodeTask(label, "default", controller, "default", s)
-        for label, controller in PLANNER_EXPERTS
-        for s in _seeds(seed, episodes)
-    ]
+    return _one_scenario_tasks(PLANNER_EXPERTS, "default", episodes, seed)
 
 
 def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:

@@ -150,6 +150,12 @@ class MetaAdapter:
         self._latents = meta_model.latents.detach().to(self._device, torch.float32)
         self._output_shift = meta_model.output_shift
         self._output_scale = meta_model.output_scale
+        # Each condition's Δs normalisation for the planner, worked out once, not per step.
+        self._delta_normalizations = (
+            [meta_model.delta_normalization(i) for i in range(meta_model.num_conditions)]
+            if meta_model.has_condition_outputs
+            else None
+        )
         self._working = [weight.clone().requires_grad_(True) for weight in self._meta_weights]
         self._latent = torch.zeros(model.config.latent_dim, device=self._device)
         self._latent.requires_grad_(True)
@@ -224,10 +230,9 @@ class MetaAdapter:
         )
 
     def _delta_normalization(self, index: int) -> tuple[Tensor, Tensor] | None:
-        if not self.meta_model.has_condition_outputs:
+        if self._delta_normalizations is None:
             return None
-        mean, std = self.meta_model.delta_normalization(index)
-        return mean.detach().clone(), std.detach().clone()
+        return self._delta_normalizations[index]
 
     def _window(
         self, states: ArrayLike, actions: ArrayLike, next_states: ArrayLike

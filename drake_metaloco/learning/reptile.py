@@ -563,14 +563,6 @@ def meta_train(
     )
 
 
-def condition_loss_weights(targets: Tensor) -> Tensor:
-    """Per state entry, 1 / (the condition's spread in pooled units)²: the weights that
-    turn the pooled squared error into the condition's own z-scored one. Spreads are
-    floored at ``MIN_CONDITION_SPREAD`` (weights at most 25)."""
-    spread = targets.std(dim=0) if targets.shape[0] > 1 else torch.ones(targets.shape[1])
-    return spread.clamp(min=MIN_CONDITION_SPREAD).to(targets).pow(-2)
-
-
 def condition_output_normalization(targets: Tensor) -> tuple[Tensor, Tensor]:
     """A condition's (shift, scale) per state entry, in pooled z-scored Δs units: its
     mean and spread, the spread floored at ``MIN_CONDITION_SPREAD``."""
@@ -578,6 +570,12 @@ def condition_output_normalization(targets: Tensor) -> tuple[Tensor, Tensor]:
         width = targets.shape[1]
         return torch.zeros(width).to(targets), torch.ones(width).to(targets)
     return targets.mean(dim=0), targets.std(dim=0).clamp(min=MIN_CONDITION_SPREAD)
+
+
+def condition_loss_weights(targets: Tensor) -> Tensor:
+    """Per state entry, 1 / (the condition's floored spread in pooled units)²: the weights
+    that turn the pooled squared error into the condition's own z-scored one (at most 25)."""
+    return condition_output_normalization(targets)[1].pow(-2)
 
 
 def _task_loss(prediction: Tensor, targets: Tensor, weights: Tensor | None) -> Tensor:

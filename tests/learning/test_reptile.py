@@ -346,18 +346,9 @@ def test_condition_outputs_round_trip_and_are_checked(tmp_path):
             strict=True,
         ):
             torch.testing.assert_close(mine, theirs)
-    with pytest.raises(ValueError, match="output_shift must have shape"):
-        MetaModel(
-            meta_model.model,
-            meta_model.latents,
-            meta_model.condition_names,
-            output_shift=torch.zeros(3, 4),
-            output_scale=torch.ones(3, 4),
-        )
-    with pytest.raises(ValueError, match="come together"):
-        MetaModel(
-            meta_model.model,
-            meta_model.latents,
-            meta_model.condition_names,
-            output_shift=torch.zeros(2, 4),
-        )
+    for bad, message in (
+        ({"output_shift": torch.zeros(3, 4), "output_scale": torch.ones(3, 4)}, "must have shape"),
+        ({"output_shift": torch.zeros(2, 4)}, "come together"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            MetaModel(meta_model.model, meta_model.latents, meta_model.condition_names, **bad)
