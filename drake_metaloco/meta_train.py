@@ -114,6 +114,12 @@ def run_meta_training(
         + f" --meta-step {config.meta_step} --latent-dim {config.latent_dim}"
         + f" --loss-units {config.loss_units}"
         + (" --condition-outputs" if config.condition_outputs else "")
+        + (
+            f" --latent-fit-steps {config.latent_fit_steps}"
+            f" --latent-fit-lr {config.latent_fit_learning_rate}"
+            if config.latent_fit_steps
+            else ""
+        )
         + f" --seed {config.seed}"
         + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
         + f" --out {out}",
@@ -200,6 +206,14 @@ def main(argv: list[str] | None = None) -> int:
         help="give each condition its own output normalisation (its Δs mean and spread), "
         "stored with its latent",
     )
+    parser.add_argument(
+        "--latent-fit-steps",
+        type=int,
+        default=0,
+        help="after the outer loop, fit each condition's latent to the frozen θ* with this "
+        "many Adam steps (default 0: keep the latents the inner loops left)",
+    )
+    parser.add_argument("--latent-fit-lr", type=float, default=0.01)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--planner-options",
@@ -222,6 +236,8 @@ def main(argv: list[str] | None = None) -> int:
             latent_dim=args.latent_dim,
             loss_units=args.loss_units,
             condition_outputs=args.condition_outputs,
+            latent_fit_steps=args.latent_fit_steps,
+            latent_fit_learning_rate=args.latent_fit_lr,
             seed=args.seed,
         )
         provenance = run_meta_training(

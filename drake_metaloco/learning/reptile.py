@@ -74,6 +74,11 @@ class ReptileConfig:
     than the weights. ``latent_init_std`` is that of ``nn.Embedding``, which the authors
     used: the latents live in the z-scored input space, where inputs have unit spread.
     ``log_every`` sets how often the progress callback and the loss history are fed.
+
+    ``latent_fit_steps`` > 0 adds a last phase: θ* frozen, each condition's latent is fitted
+    to it by Adam (``latent_fit_learning_rate``) on minibatches of that condition's data.
+    The outer loop leaves each latent as its last inner loop ended, fitted to that loop's
+    adapted weights rather than to θ*, which is what the adapter starts from.
     """
 
     outer_iterations: int = 5000
@@ -88,6 +93,8 @@ class ReptileConfig:
     interpolate_latents: bool = False
     loss_units: LossUnits = "pooled"
     condition_outputs: bool = False
+    latent_fit_steps: int = 0
+    latent_fit_learning_rate: float = 0.01
     seed: int = 0
     log_every: int = 100
 
@@ -106,6 +113,10 @@ class ReptileConfig:
             raise ValueError(f"loss_units must be 'pooled' or 'condition', got {self.loss_units!r}")
         if self.latent_dim < 1 or self.latent_init_std < 0.0 or self.log_every < 1:
             raise ValueError(f"invalid latent size, init std or log interval in {self}")
+        if self.latent_fit_steps < 0 or self.latent_fit_learning_rate <= 0.0:
+            raise ValueError(
+                f"latent_fit_steps must be >= 0 and latent_fit_learning_rate positive in {self}"
+            )
 
     @property
     def latent_rate(self) -> float:
@@ -541,7 +552,12 @@ def meta_train(
             counts = [0] * len(tasks)
     model.eval()
 
+    latent_fit = None
+    if config.latent_fit_steps:
+        latent_fit = _fit_latents(model, latents, tasks, config, generator, names)
     evaluation = _evaluate(model, latents, tasks, config, generator, names)
+    if latent_fit is not None:
+        evaluation["latent_fit"] = latent_fit
     settings = asdict(config)
     metadata = {
         "meta_training": {
@@ -678,6 +694,34 @@ def _mean_loss(weights: Sequence[Tensor], latent: Tensor, inputs: Tensor, target
     with torch.no_grad():
         prediction = normalized_mlp(weights, with_latent(inputs[:8192], latent))
         return float(functional.mse_loss(prediction, targets[:8192]))
+
+
+def _fit_latents(
+    model: ForwardModel,
+    latents: Tensor,
+    tasks: Sequence[_Task],
+    config: ReptileConfig,
+    generator: torch.Generator,
+    names: Sequence[str],
+) -> dict[str, dict[str, float]]:
+    """Fit each latent to the frozen θ* in place; held-out losses before and after."""
+    meta_weights = [parameter.detach() for parameter in model.parameters()]
+    before, after = {}, {}
+    for index, (task, name) in enumerate(zip(tasks, names, strict=True)):
+        latent = latents[index].clone().requires_grad_(True)
+        before[name] = _mean_loss(meta_weights, latent, task.heldout_inputs, task.heldout_targets)
+        optimizer = torch.optim.Adam([latent], lr=config.latent_fit_learning_rate)
+        for _ in range(config.latent_fit_steps):
+            inputs, targets = _minibatch(task, config.inner_batch_size, generator)
+            prediction = normalized_mlp(meta_weights, with_latent(inputs, latent))
+            loss = _task_loss(prediction, targets, task.loss_weights)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+        with torch.no_grad():
+            latents[index].copy_(latent)
+        after[name] = _mean_loss(meta_weights, latent, task.heldout_inputs, task.heldout_targets)
+    return {"heldout_loss_before": before, "heldout_loss_after": after}
 
 
 def _evaluate(
