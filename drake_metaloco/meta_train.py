@@ -78,6 +78,7 @@ def run_meta_training(
     _, mpc_config = load_expert(directories[0])  # the planner the experts walked with
     if planner_options:
         mpc_config = _with_planner_options(mpc_config, planner_options)
+    adaptation = adaptation or AdaptationConfig()
     out.mkdir(parents=True, exist_ok=True)
     bar = tqdm(
         total=config.outer_iterations,
@@ -122,6 +123,11 @@ def run_meta_training(
         )
         + f" --seed {config.seed}"
         + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
+        + (
+            f" --adapter-options '{json.dumps(adapter_changes)}'"
+            if (adapter_changes := _changed_fields(adaptation, AdaptationConfig()))
+            else ""
+        )
         + f" --out {out}",
         "git_commit": commit,
         "wall_time_s": round(wall_time, 1),
@@ -138,7 +144,7 @@ def run_meta_training(
     meta_model.save(out / META_MODEL_FILE)
     settings = {
         "mpc": mpc_config.to_dict(),
-        "adaptation": dataclasses.asdict(adaptation or AdaptationConfig()),
+        "adaptation": dataclasses.asdict(adaptation),
         "provenance": provenance,
     }
     (out / META_CONFIG_FILE).write_text(json.dumps(settings, indent=2, default=str) + "\n")
@@ -168,6 +174,33 @@ def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> Mpc
     except (TypeError, ValueError) as error:
         raise MetaTrainingError(f"invalid --planner-options {options}: {error}") from None
     return merged
+
+
+def adaptation_config(options: dict[str, Any] | None) -> AdaptationConfig:
+    """The adapter's settings: `options` (JSON from --adapter-options) over the defaults."""
+    if options is None:
+        return AdaptationConfig()
+    if not isinstance(options, dict):
+        raise MetaTrainingError(f"--adapter-options must be a JSON object, got {options!r}")
+    valid = [field.name for field in dataclasses.fields(AdaptationConfig)]
+    unknown = sorted(set(options) - set(valid))
+    if unknown:
+        raise MetaTrainingError(
+            f"unknown --adapter-options {', '.join(unknown)}; valid: {', '.join(valid)}"
+        )
+    try:
+        return AdaptationConfig(**options)
+    except (TypeError, ValueError) as error:
+        raise MetaTrainingError(f"invalid --adapter-options {options}: {error}") from None
+
+
+def _changed_fields(value: Any, default: Any) -> dict[str, Any]:
+    """The fields of dataclass `value` that differ from `default`'s."""
+    return {
+        field.name: getattr(value, field.name)
+        for field in dataclasses.fields(value)
+        if getattr(value, field.name) != getattr(default, field.name)
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -222,6 +255,13 @@ def main(argv: list[str] | None = None) -> int:
         help="the meta controller's planner options as JSON, merged over the first expert's,"
         " e.g. '{\"iterations\": 3}'",
     )
+    parser.add_argument(
+        "--adapter-options",
+        type=json.loads,
+        default=None,
+        help="the meta-adapter's settings (AdaptationConfig fields) as JSON, over the "
+        "defaults, e.g. '{\"learning_rate\": 1e-4}'",
+    )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -241,7 +281,11 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
         )
         provenance = run_meta_training(
-            args.experts, args.out, config, planner_options=args.planner_options
+            args.experts,
+            args.out,
+            config,
+            adaptation=adaptation_config(args.adapter_options),
+            planner_options=args.planner_options,
         )
     except (MetaTrainingError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)

@@ -10,7 +10,7 @@ from drake_metaloco.controllers.meta_adapter import MetaController
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
 from drake_metaloco.learning.reptile import ReptileConfig
-from drake_metaloco.meta_train import MetaTrainingError, run_meta_training
+from drake_metaloco.meta_train import MetaTrainingError, main, run_meta_training
 from drake_metaloco.scenario import load_scenario
 from drake_metaloco.train import TrainingConfig, default_mpc_config, train
 
@@ -67,6 +67,36 @@ def test_planner_options_are_merged_over_the_experts_and_checked(tiny_experts, t
     with pytest.raises(MetaTrainingError, match="invalid --planner-options"):
         run_meta_training(experts, tmp_path / "bad", tiny, planner_options={"horizon": -1})
     assert not (tmp_path / "bad").exists()
+
+
+def test_adapter_options_reach_the_meta_controller_and_bad_ones_exit_2(
+    tiny_experts, tmp_path, capsys
+):
+    experts = [str(tiny_experts / "default"), str(tiny_experts / "slippery")]
+    tiny = ["--iterations", "2", "--inner-steps", "1"]
+    out = tmp_path / "slow_adapter"
+    options = '{"learning_rate": 0.0001, "inner_steps": 3}'
+    assert (
+        main(["--experts", *experts, *tiny, "--adapter-options", options, "--out", str(out)]) == 0
+    )
+    settings = json.loads((out / "meta.json").read_text())
+    assert settings["adaptation"]["learning_rate"] == 1e-4
+    assert settings["adaptation"]["inner_steps"] == 3
+    assert "--adapter-options" in settings["provenance"]["command"]
+    controller = make_controller(f"meta:{out}")
+    assert controller.adapter.config.learning_rate == 1e-4
+    for bad, message in [
+        ('{"learning_rte": 0.1}', "unknown --adapter-options learning_rte; valid: window"),
+        ('{"learning_rate": -1}', "invalid --adapter-options"),
+        ("[1]", "must be a JSON object"),
+    ]:
+        target = tmp_path / "bad"
+        assert (
+            main(["--experts", *experts, *tiny, "--adapter-options", bad, "--out", str(target)])
+            == 2
+        )
+        assert message in capsys.readouterr().err
+        assert not target.exists()
 
 
 def test_meta_training_refuses_unknown_experts(tmp_path):

@@ -137,6 +137,30 @@ def test_interpolated_latents_move_by_the_meta_step():
     torch.testing.assert_close(lerped.latents[0], expected)
 
 
+def test_latent_fit_moves_only_the_latents_and_lowers_each_heldout_loss():
+    data = [task_arrays(theta, 1000, seed) for seed, theta in enumerate(THETAS)]
+    heldout = [task_arrays(theta, 300, 100 + seed) for seed, theta in enumerate(THETAS)]
+    settings = {"outer_iterations": 40, "inner_steps": 5, "inner_batch_size": 128, "latent_dim": 4}
+    plain = meta_train(data, ReptileConfig(**settings), hidden_sizes=(16,), heldout=heldout)
+    fitted = meta_train(
+        data,
+        ReptileConfig(**settings, latent_fit_steps=200, latent_fit_learning_rate=0.05),
+        hidden_sizes=(16,),
+        heldout=heldout,
+    )
+    for a, b in zip(plain.model.parameters(), fitted.model.parameters(), strict=True):
+        assert torch.equal(a, b)
+    fit = fitted.metadata["meta_training"]["latent_fit"]
+    for index, name in enumerate(fitted.condition_names):
+        assert fit["heldout_loss_before"][name] == pytest.approx(
+            plain.metadata["meta_training"]["heldout_loss"][name]
+        )
+        assert fit["heldout_loss_after"][name] < 0.9 * fit["heldout_loss_before"][name]
+        assert mean_loss(fitted, heldout[index], fitted.latents[index]) < mean_loss(
+            plain, heldout[index], plain.latents[index]
+        )
+
+
 def test_accepts_transition_datasets_and_evaluates_their_heldout_split():
     datasets = []
     for seed, theta in enumerate(THETAS[:2]):
@@ -256,6 +280,8 @@ def test_inner_sgd_is_plain_gradient_descent():
         {"inner_learning_rate": -1.0},
         {"latent_dim": 0},
         {"loss_units": "mine"},
+        {"latent_fit_steps": -1},
+        {"latent_fit_learning_rate": 0.0},
     ],
 )
 def test_invalid_configs_are_refused(settings):
