@@ -323,39 +323,6 @@ class FoldedForwardModel:
             hidden = torch.relu_(torch.addmm(bias, hidden, weight_transposed))
         return torch.addmm(state + self._last_bias, hidden, self._last_weight_transposed)
 
-    def rollout(self, state: Tensor, actions: Tensor, latent: Tensor | None = None) -> Tensor:
-        """The predicted states (H, N, S) of N roll-outs from ``state`` (N, S) under
-        ``actions`` (H, N, A), step h's action at ``actions[h]``.
-
-        The same function as H calls, with fewer operations: the first layer's action and
-        latent terms of every step come from one matrix product before the loop, and each
-        step writes into its slot of the result.
-        """
-        if self.latent_dim and latent is None:
-            raise ValueError(f"this model needs a latent vector of size {self.latent_dim}")
-        if not self.latent_dim and latent is not None:
-            raise ValueError("this model has no latent input (latent_dim = 0)")
-        horizon, rows, action_dim = actions.shape
-        state_dim = state.shape[-1]
-        (first_bias, first_weight_transposed), *middle = self._layers
-        state_weight = first_weight_transposed[:state_dim]
-        action_weight = first_weight_transposed[state_dim : state_dim + action_dim]
-        if latent is not None:
-            latent_weight = first_weight_transposed[state_dim + action_dim :]
-            first_bias = torch.addmv(first_bias, latent_weight.t(), latent.to(state.dtype))
-        action_terms = torch.addmm(
-            first_bias, actions.reshape(horizon * rows, action_dim), action_weight
-        ).view(horizon, rows, -1)
-        predicted = torch.empty((horizon, rows, state_dim), dtype=state.dtype, device=state.device)
-        for step in range(horizon):
-            hidden = torch.relu_(torch.addmm(action_terms[step], state, state_weight))
-            for bias, weight_transposed in middle:
-                hidden = torch.relu_(torch.addmm(bias, hidden, weight_transposed))
-            state = torch.addmm(
-                state + self._last_bias, hidden, self._last_weight_transposed, out=predicted[step]
-            )
-        return predicted
-
 
 def fit_forward_model(
     model: ForwardModel,

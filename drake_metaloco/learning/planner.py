@@ -66,23 +66,19 @@ def rollout_returns(
     predicted state where the reward's fall test is true on: a model that predicts a fall
     should not be credited for the upright-looking states it may predict afterwards.
 
-    A model with a ``folded()`` method (``ForwardModel``) is folded once per call and rolled
-    out by its ``rollout``, and the reward is computed once on all predicted states, to keep
-    small per-step operations few.
+    A model with a ``folded()`` method (``ForwardModel``) is folded once per call, and the
+    reward is computed once on all predicted states, to keep small per-step operations few.
     """
     num_sequences, horizon, _ = sequences.shape
     states = state.expand(num_sequences, state.shape[-1]) if state.dim() == 1 else state
     folded = getattr(model, "folded", None)
-    if callable(folded):
-        # Step-major actions: contiguous when the sampler made them (a transposed view).
-        predicted_states = folded().rollout(states, sequences.transpose(0, 1), latent)
-    else:
-        predicted = []
-        for step in range(horizon):
-            actions = sequences[:, step]
-            states = model(states, actions) if latent is None else model(states, actions, latent)
-            predicted.append(states)
-        predicted_states = torch.stack(predicted)  # (H, N, S)
+    dynamics = folded() if callable(folded) else model
+    predicted = []
+    for step in range(horizon):
+        actions = sequences[:, step]
+        states = dynamics(states, actions) if latent is None else dynamics(states, actions, latent)
+        predicted.append(states)
+    predicted_states = torch.stack(predicted)  # (H, N, S)
     if isinstance(commanded_velocity, Tensor) and commanded_velocity.dim() > 0:
         commanded_velocity = commanded_velocity.expand(num_sequences)
     if stop_at_predicted_fall:

@@ -100,25 +100,6 @@ def test_outputs_are_next_states_and_the_folded_model_agrees():
         small_model()(states, actions, latent)
 
 
-@pytest.mark.parametrize("latent_dim", [0, 3])
-def test_folded_rollout_equals_chained_calls(latent_dim):
-    dataset = linear_dataset(episodes=5)
-    model = small_model(latent_dim=latent_dim)
-    model.set_normalization(dataset)
-    states = torch.tensor(dataset.train_arrays()[0][:7])
-    actions = torch.randn(4, 7, model.config.action_dim)
-    latent = torch.randn(latent_dim) if latent_dim else None
-    with torch.no_grad():
-        rolled = model.folded().rollout(states, actions, latent)
-        current, chained = states, []
-        for step_actions in actions:
-            current = model(current, step_actions, latent)
-            chained.append(current)
-    torch.testing.assert_close(rolled, torch.stack(chained), atol=1e-5, rtol=1e-5)
-    with pytest.raises(ValueError, match="latent"):
-        model.folded().rollout(states, actions, None if latent_dim else torch.randn(2))
-
-
 def test_save_load_round_trip_gives_identical_outputs(tmp_path):
     dataset = linear_dataset(episodes=5)
     model = small_model(latent_dim=2)
