@@ -116,6 +116,12 @@ def run_meta_training(
         + f" --loss-units {config.loss_units}"
         + (" --condition-outputs" if config.condition_outputs else "")
         + (
+            f" --joint-fit-steps {config.joint_fit_steps}"
+            f" --joint-fit-lr {config.joint_fit_learning_rate}"
+            if config.joint_fit_steps
+            else ""
+        )
+        + (
             f" --latent-fit-steps {config.latent_fit_steps}"
             f" --latent-fit-lr {config.latent_fit_learning_rate}"
             if config.latent_fit_steps
@@ -240,6 +246,14 @@ def main(argv: list[str] | None = None) -> int:
         "stored with its latent",
     )
     parser.add_argument(
+        "--joint-fit-steps",
+        type=int,
+        default=0,
+        help="after the outer loop, train θ* and the latents together for this many Adam "
+        "steps, the conditions in turn (default 0: θ* as Reptile left it)",
+    )
+    parser.add_argument("--joint-fit-lr", type=float, default=1e-4)
+    parser.add_argument(
         "--latent-fit-steps",
         type=int,
         default=0,
@@ -276,6 +290,8 @@ def main(argv: list[str] | None = None) -> int:
             latent_dim=args.latent_dim,
             loss_units=args.loss_units,
             condition_outputs=args.condition_outputs,
+            joint_fit_steps=args.joint_fit_steps,
+            joint_fit_learning_rate=args.joint_fit_lr,
             latent_fit_steps=args.latent_fit_steps,
             latent_fit_learning_rate=args.latent_fit_lr,
             seed=args.seed,

@@ -75,6 +75,12 @@ class ReptileConfig:
     used: the latents live in the z-scored input space, where inputs have unit spread.
     ``log_every`` sets how often the progress callback and the loss history are fed.
 
+    ``joint_fit_steps`` > 0 adds a phase after the outer loop: θ* and all latents trained
+    together by Adam (``joint_fit_learning_rate``), each step on one condition's minibatch,
+    the conditions in turn, in the inner loop's loss. Reptile leaves θ* where a few inner
+    steps adapt well from; this moves it to where the latents alone fit each condition,
+    which is what the online adapter mostly relies on at small inner learning rates.
+
     ``latent_fit_steps`` > 0 adds a last phase: θ* frozen, each condition's latent is fitted
     to it by Adam (``latent_fit_learning_rate``) on minibatches of that condition's data.
     The outer loop leaves each latent as its last inner loop ended, fitted to that loop's
@@ -93,6 +99,8 @@ class ReptileConfig:
     interpolate_latents: bool = False
     loss_units: LossUnits = "pooled"
     condition_outputs: bool = False
+    joint_fit_steps: int = 0
+    joint_fit_learning_rate: float = 1e-4
     latent_fit_steps: int = 0
     latent_fit_learning_rate: float = 0.01
     seed: int = 0
@@ -113,6 +121,10 @@ class ReptileConfig:
             raise ValueError(f"loss_units must be 'pooled' or 'condition', got {self.loss_units!r}")
         if self.latent_dim < 1 or self.latent_init_std < 0.0 or self.log_every < 1:
             raise ValueError(f"invalid latent size, init std or log interval in {self}")
+        if self.joint_fit_steps < 0 or self.joint_fit_learning_rate <= 0.0:
+            raise ValueError(
+                f"joint_fit_steps must be >= 0 and joint_fit_learning_rate positive in {self}"
+            )
         if self.latent_fit_steps < 0 or self.latent_fit_learning_rate <= 0.0:
             raise ValueError(
                 f"latent_fit_steps must be >= 0 and latent_fit_learning_rate positive in {self}"
@@ -552,10 +564,15 @@ def meta_train(
             counts = [0] * len(tasks)
     model.eval()
 
+    joint_fit = None
+    if config.joint_fit_steps:
+        joint_fit = _joint_fit(model, latents, tasks, config, generator, names)
     latent_fit = None
     if config.latent_fit_steps:
         latent_fit = _fit_latents(model, latents, tasks, config, generator, names)
     evaluation = _evaluate(model, latents, tasks, config, generator, names)
+    if joint_fit is not None:
+        evaluation["joint_fit"] = joint_fit
     if latent_fit is not None:
         evaluation["latent_fit"] = latent_fit
     settings = asdict(config)
@@ -694,6 +711,42 @@ def _mean_loss(weights: Sequence[Tensor], latent: Tensor, inputs: Tensor, target
     with torch.no_grad():
         prediction = normalized_mlp(weights, with_latent(inputs[:8192], latent))
         return float(functional.mse_loss(prediction, targets[:8192]))
+
+
+def _joint_fit(
+    model: ForwardModel,
+    latents: Tensor,
+    tasks: Sequence[_Task],
+    config: ReptileConfig,
+    generator: torch.Generator,
+    names: Sequence[str],
+) -> dict[str, dict[str, float]]:
+    """Train θ* (in place) and the latents together, the conditions in turn; held-out
+    losses before and after."""
+    weights = list(model.parameters())
+    task_latents = [latent.clone().requires_grad_(True) for latent in latents]
+
+    def heldout_losses() -> dict[str, float]:
+        return {
+            name: _mean_loss(weights, task_latents[i], task.heldout_inputs, task.heldout_targets)
+            for i, (task, name) in enumerate(zip(tasks, names, strict=True))
+        }
+
+    before = heldout_losses()
+    optimizer = torch.optim.Adam([*weights, *task_latents], lr=config.joint_fit_learning_rate)
+    for step in range(config.joint_fit_steps):
+        index = step % len(tasks)
+        task = tasks[index]
+        inputs, targets = _minibatch(task, config.inner_batch_size, generator)
+        prediction = normalized_mlp(weights, with_latent(inputs, task_latents[index]))
+        loss = _task_loss(prediction, targets, task.loss_weights)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        for index, latent in enumerate(task_latents):
+            latents[index].copy_(latent)
+    return {"heldout_loss_before": before, "heldout_loss_after": heldout_losses()}
 
 
 def _fit_latents(

@@ -161,6 +161,36 @@ def test_latent_fit_moves_only_the_latents_and_lowers_each_heldout_loss():
         )
 
 
+def test_joint_fit_trains_weights_and_latents_and_lowers_each_heldout_loss():
+    data = [task_arrays(theta, 1000, seed) for seed, theta in enumerate(THETAS)]
+    heldout = [task_arrays(theta, 300, 100 + seed) for seed, theta in enumerate(THETAS)]
+    settings = {"outer_iterations": 40, "inner_steps": 5, "inner_batch_size": 128, "latent_dim": 4}
+    plain = meta_train(data, ReptileConfig(**settings), hidden_sizes=(16,), heldout=heldout)
+    fitted = meta_train(
+        data,
+        ReptileConfig(**settings, joint_fit_steps=400, joint_fit_learning_rate=3e-3),
+        hidden_sizes=(16,),
+        heldout=heldout,
+    )
+    first = next(plain.model.parameters())
+    assert not torch.equal(first, next(fitted.model.parameters()))
+    assert not torch.equal(plain.latents, fitted.latents)
+    fit = fitted.metadata["meta_training"]["joint_fit"]
+    for name in fitted.condition_names:
+        assert fit["heldout_loss_before"][name] == pytest.approx(
+            plain.metadata["meta_training"]["heldout_loss"][name]
+        )
+        assert fit["heldout_loss_after"][name] < 0.9 * fit["heldout_loss_before"][name]
+        assert fitted.metadata["meta_training"]["heldout_loss"][name] == pytest.approx(
+            fit["heldout_loss_after"][name]
+        )
+    # Each latent still fits its own task best.
+    for index, theta in enumerate(THETAS):
+        arrays = task_arrays(theta, 300, 500 + index)
+        losses = [mean_loss(fitted, arrays, latent) for latent in fitted.latents]
+        assert int(np.argmin(losses)) == index, losses
+
+
 def test_accepts_transition_datasets_and_evaluates_their_heldout_split():
     datasets = []
     for seed, theta in enumerate(THETAS[:2]):
@@ -281,6 +311,8 @@ def test_inner_sgd_is_plain_gradient_descent():
         {"latent_dim": 0},
         {"loss_units": "mine"},
         {"latent_fit_steps": -1},
+        {"joint_fit_steps": -1},
+        {"joint_fit_learning_rate": -1e-4},
         {"latent_fit_learning_rate": 0.0},
     ],
 )
