@@ -418,21 +418,25 @@ def _one_scenario_tasks(
     ]
 
 
+def _one_scenario_cells(
+    episodes: list[dict[str, Any]], rows: Iterable[tuple[str, str]], scenario: str
+) -> list[tuple[str, list[dict[str, Any]]]]:
+    """(label, its episodes) of each (label, controller) row with episodes in the scenario."""
+    groups = group_rows(episodes)
+    return [(label, groups[(label, scenario)]) for label, _ in rows if (label, scenario) in groups]
+
+
 def _amputation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
     return _one_scenario_tasks(AMPUTATION_ROWS, "amputation", episodes, seed)
 
 
 def _amputation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
-    groups = group_rows(rows)
     lines = [
         "| controller | success, distance | time before the fall (s) | paper |",
         "|---|---|---|---|",
     ]
     summary = {}
-    for label, _ in AMPUTATION_ROWS:
-        cell = groups.get((label, "amputation"))
-        if not cell:
-            continue
+    for label, cell in _one_scenario_cells(rows, AMPUTATION_ROWS, "amputation"):
         up = mean_std(row["duration_s"] for row in cell)  # an episode ends at its fall
         summary[label] = cell_summary(cell) | {"time_up_mean_s": up[0], "time_up_std_s": up[1]}
         paper = PAPER_EXPERT["amputation"] if label == "default expert" else "—"
@@ -589,16 +593,12 @@ def _planner_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
 
 
 def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
-    groups = group_rows(rows)
     lines = [
         "| planner (10 000 model rows per step) | success, distance | MPC step median |",
         "|---|---|---|",
     ]
     summary = {}
-    for label, _ in PLANNER_EXPERTS:
-        cell = groups.get((label, "default"))
-        if not cell:
-            continue
+    for label, cell in _one_scenario_cells(rows, PLANNER_EXPERTS, "default"):
         summary[label] = cell_summary(cell)
         step = summary[label].get("mpc_step_ms_median", math.nan)
         lines.append(f"| {label} | {format_cell(summary[label])} | {step:.1f} ms |")

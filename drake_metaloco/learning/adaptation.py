@@ -150,12 +150,12 @@ class MetaAdapter:
         self._latents = meta_model.latents.detach().to(self._device, torch.float32)
         self._output_shift = meta_model.output_shift
         self._output_scale = meta_model.output_scale
-        # Each condition's Δs normalisation for the planner, worked out once, not per step.
-        self._delta_normalizations = (
-            [meta_model.delta_normalization(i) for i in range(meta_model.num_conditions)]
-            if meta_model.has_condition_outputs
-            else None
-        )
+        # Each condition's Δs normalisation for the planner, worked out once, not per step;
+        # None: the shared one.
+        self._delta_normalizations = [
+            meta_model.delta_normalization(i) if meta_model.has_condition_outputs else None
+            for i in range(meta_model.num_conditions)
+        ]
         self._working = [weight.clone().requires_grad_(True) for weight in self._meta_weights]
         self._latent = torch.zeros(model.config.latent_dim, device=self._device)
         self._latent.requires_grad_(True)
@@ -211,7 +211,7 @@ class MetaAdapter:
                 latent=self._latents[index].clone(),
                 adapted_loss=math.nan,
                 transitions=0,
-                delta_normalization=self._delta_normalization(index),
+                delta_normalization=self._delta_normalizations[index],
             )
         losses = self._condition_losses(inputs, targets)
         likelihoods = self.likelihoods(losses)
@@ -226,13 +226,8 @@ class MetaAdapter:
             latent=latent,
             adapted_loss=adapted_loss,
             transitions=rows,
-            delta_normalization=self._delta_normalization(index),
+            delta_normalization=self._delta_normalizations[index],
         )
-
-    def _delta_normalization(self, index: int) -> tuple[Tensor, Tensor] | None:
-        if self._delta_normalizations is None:
-            return None
-        return self._delta_normalizations[index]
 
     def _window(
         self, states: ArrayLike, actions: ArrayLike, next_states: ArrayLike

@@ -82,7 +82,8 @@ class ReptileConfig:
     which is what the online adapter mostly relies on at small inner learning rates.
 
     ``latent_fit_steps`` > 0 adds a last phase: θ* frozen, each condition's latent is fitted
-    to it by Adam (``latent_fit_learning_rate``) on minibatches of that condition's data.
+    to it by ``latent_fit_steps`` Adam steps (``latent_fit_learning_rate``) on minibatches
+    of that condition's data.
     The outer loop leaves each latent as its last inner loop ended, fitted to that loop's
     adapted weights rather than to θ*, which is what the adapter starts from.
     """
@@ -564,17 +565,29 @@ def meta_train(
             counts = [0] * len(tasks)
     model.eval()
 
-    joint_fit = None
-    if config.joint_fit_steps:
-        joint_fit = _joint_fit(model, latents, tasks, config, generator, names)
-    latent_fit = None
-    if config.latent_fit_steps:
-        latent_fit = _fit_latents(model, latents, tasks, config, generator, names)
-    evaluation = _evaluate(model, latents, tasks, config, generator, names)
-    if joint_fit is not None:
-        evaluation["joint_fit"] = joint_fit
-    if latent_fit is not None:
-        evaluation["latent_fit"] = latent_fit
+    fits = {}
+    for key, steps, learning_rate, fit_weights in (
+        ("joint_fit", config.joint_fit_steps, config.joint_fit_learning_rate, True),
+        (
+            "latent_fit",
+            config.latent_fit_steps * len(tasks),
+            config.latent_fit_learning_rate,
+            False,
+        ),
+    ):
+        if steps:
+            fits[key] = _fit_after_outer_loop(
+                model,
+                latents,
+                tasks,
+                config,
+                generator,
+                names,
+                steps=steps,
+                learning_rate=learning_rate,
+                fit_weights=fit_weights,
+            )
+    evaluation = _evaluate(model, latents, tasks, config, generator, names) | fits
     settings = asdict(config)
     metadata = {
         "meta_training": {
@@ -713,17 +726,23 @@ def _mean_loss(weights: Sequence[Tensor], latent: Tensor, inputs: Tensor, target
         return float(functional.mse_loss(prediction, targets[:8192]))
 
 
-def _joint_fit(
+def _fit_after_outer_loop(
     model: ForwardModel,
     latents: Tensor,
     tasks: Sequence[_Task],
     config: ReptileConfig,
     generator: torch.Generator,
     names: Sequence[str],
+    *,
+    steps: int,
+    learning_rate: float,
+    fit_weights: bool,
 ) -> dict[str, dict[str, float]]:
-    """Train θ* (in place) and the latents together, the conditions in turn; held-out
-    losses before and after."""
-    weights = list(model.parameters())
+    """Adam on the latents, and on θ* with ``fit_weights``, one condition's minibatch per
+    step, the conditions in turn; θ* and ``latents`` are updated in place. Each latent is
+    its own leaf, so a step moves only its condition's latent. Returns the held-out losses
+    before and after."""
+    weights = [parameter if fit_weights else parameter.detach() for parameter in model.parameters()]
     task_latents = [latent.clone().requires_grad_(True) for latent in latents]
 
     def heldout_losses() -> dict[str, float]:
@@ -733,8 +752,9 @@ def _joint_fit(
         }
 
     before = heldout_losses()
-    optimizer = torch.optim.Adam([*weights, *task_latents], lr=config.joint_fit_learning_rate)
-    for step in range(config.joint_fit_steps):
+    trained = [*weights, *task_latents] if fit_weights else task_latents
+    optimizer = torch.optim.Adam(trained, lr=learning_rate)
+    for step in range(steps):
         index = step % len(tasks)
         task = tasks[index]
         inputs, targets = _minibatch(task, config.inner_batch_size, generator)
@@ -747,34 +767,6 @@ def _joint_fit(
         for index, latent in enumerate(task_latents):
             latents[index].copy_(latent)
     return {"heldout_loss_before": before, "heldout_loss_after": heldout_losses()}
-
-
-def _fit_latents(
-    model: ForwardModel,
-    latents: Tensor,
-    tasks: Sequence[_Task],
-    config: ReptileConfig,
-    generator: torch.Generator,
-    names: Sequence[str],
-) -> dict[str, dict[str, float]]:
-    """Fit each latent to the frozen θ* in place; held-out losses before and after."""
-    meta_weights = [parameter.detach() for parameter in model.parameters()]
-    before, after = {}, {}
-    for index, (task, name) in enumerate(zip(tasks, names, strict=True)):
-        latent = latents[index].clone().requires_grad_(True)
-        before[name] = _mean_loss(meta_weights, latent, task.heldout_inputs, task.heldout_targets)
-        optimizer = torch.optim.Adam([latent], lr=config.latent_fit_learning_rate)
-        for _ in range(config.latent_fit_steps):
-            inputs, targets = _minibatch(task, config.inner_batch_size, generator)
-            prediction = normalized_mlp(meta_weights, with_latent(inputs, latent))
-            loss = _task_loss(prediction, targets, task.loss_weights)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-        with torch.no_grad():
-            latents[index].copy_(latent)
-        after[name] = _mean_loss(meta_weights, latent, task.heldout_inputs, task.heldout_targets)
-    return {"heldout_loss_before": before, "heldout_loss_after": after}
 
 
 def _evaluate(

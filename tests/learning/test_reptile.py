@@ -137,50 +137,48 @@ def test_interpolated_latents_move_by_the_meta_step():
     torch.testing.assert_close(lerped.latents[0], expected)
 
 
-def test_latent_fit_moves_only_the_latents_and_lowers_each_heldout_loss():
-    data = [task_arrays(theta, 1000, seed) for seed, theta in enumerate(THETAS)]
-    heldout = [task_arrays(theta, 300, 100 + seed) for seed, theta in enumerate(THETAS)]
-    settings = {"outer_iterations": 40, "inner_steps": 5, "inner_batch_size": 128, "latent_dim": 4}
-    plain = meta_train(data, ReptileConfig(**settings), hidden_sizes=(16,), heldout=heldout)
-    fitted = meta_train(
-        data,
-        ReptileConfig(**settings, latent_fit_steps=200, latent_fit_learning_rate=0.05),
-        hidden_sizes=(16,),
-        heldout=heldout,
-    )
-    for a, b in zip(plain.model.parameters(), fitted.model.parameters(), strict=True):
+FIT_DATA = [task_arrays(theta, 1000, seed) for seed, theta in enumerate(THETAS)]
+FIT_HELDOUT = [task_arrays(theta, 300, 100 + seed) for seed, theta in enumerate(THETAS)]
+BRIEF = {"outer_iterations": 40, "inner_steps": 5, "inner_batch_size": 128, "latent_dim": 4}
+
+
+def brief_meta_train(**fit_settings) -> MetaModel:
+    """A short Reptile run (latents still poorly fitted), with the given fit phase."""
+    config = ReptileConfig(**BRIEF, **fit_settings)
+    return meta_train(FIT_DATA, config, hidden_sizes=(16,), heldout=FIT_HELDOUT)
+
+
+@pytest.fixture(scope="module")
+def brief() -> MetaModel:
+    return brief_meta_train()
+
+
+def assert_fit_lowers_each_heldout_loss(fit: dict, plain: MetaModel) -> None:
+    for name in plain.condition_names:
+        assert fit["heldout_loss_before"][name] == pytest.approx(
+            plain.metadata["meta_training"]["heldout_loss"][name]
+        )
+        assert fit["heldout_loss_after"][name] < 0.9 * fit["heldout_loss_before"][name]
+
+
+def test_latent_fit_moves_only_the_latents_and_lowers_each_heldout_loss(brief):
+    fitted = brief_meta_train(latent_fit_steps=200, latent_fit_learning_rate=0.05)
+    for a, b in zip(brief.model.parameters(), fitted.model.parameters(), strict=True):
         assert torch.equal(a, b)
-    fit = fitted.metadata["meta_training"]["latent_fit"]
-    for index, name in enumerate(fitted.condition_names):
-        assert fit["heldout_loss_before"][name] == pytest.approx(
-            plain.metadata["meta_training"]["heldout_loss"][name]
-        )
-        assert fit["heldout_loss_after"][name] < 0.9 * fit["heldout_loss_before"][name]
-        assert mean_loss(fitted, heldout[index], fitted.latents[index]) < mean_loss(
-            plain, heldout[index], plain.latents[index]
+    assert_fit_lowers_each_heldout_loss(fitted.metadata["meta_training"]["latent_fit"], brief)
+    for index, heldout in enumerate(FIT_HELDOUT):
+        assert mean_loss(fitted, heldout, fitted.latents[index]) < mean_loss(
+            brief, heldout, brief.latents[index]
         )
 
 
-def test_joint_fit_trains_weights_and_latents_and_lowers_each_heldout_loss():
-    data = [task_arrays(theta, 1000, seed) for seed, theta in enumerate(THETAS)]
-    heldout = [task_arrays(theta, 300, 100 + seed) for seed, theta in enumerate(THETAS)]
-    settings = {"outer_iterations": 40, "inner_steps": 5, "inner_batch_size": 128, "latent_dim": 4}
-    plain = meta_train(data, ReptileConfig(**settings), hidden_sizes=(16,), heldout=heldout)
-    fitted = meta_train(
-        data,
-        ReptileConfig(**settings, joint_fit_steps=400, joint_fit_learning_rate=3e-3),
-        hidden_sizes=(16,),
-        heldout=heldout,
-    )
-    first = next(plain.model.parameters())
-    assert not torch.equal(first, next(fitted.model.parameters()))
-    assert not torch.equal(plain.latents, fitted.latents)
+def test_joint_fit_trains_weights_and_latents_and_lowers_each_heldout_loss(brief):
+    fitted = brief_meta_train(joint_fit_steps=400, joint_fit_learning_rate=3e-3)
+    assert not torch.equal(next(brief.model.parameters()), next(fitted.model.parameters()))
+    assert not torch.equal(brief.latents, fitted.latents)
     fit = fitted.metadata["meta_training"]["joint_fit"]
+    assert_fit_lowers_each_heldout_loss(fit, brief)
     for name in fitted.condition_names:
-        assert fit["heldout_loss_before"][name] == pytest.approx(
-            plain.metadata["meta_training"]["heldout_loss"][name]
-        )
-        assert fit["heldout_loss_after"][name] < 0.9 * fit["heldout_loss_before"][name]
         assert fitted.metadata["meta_training"]["heldout_loss"][name] == pytest.approx(
             fit["heldout_loss_after"][name]
         )
