@@ -127,6 +127,11 @@ def run_meta_training(
             if config.latent_fit_steps
             else ""
         )
+        + (
+            f" --fit-lr-decay {config.fit_learning_rate_decay}"
+            if config.fit_learning_rate_decay != "constant"
+            else ""
+        )
         + f" --seed {config.seed}"
         + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
         + (
@@ -261,6 +266,12 @@ def main(argv: list[str] | None = None) -> int:
         "many Adam steps (default 0: keep the latents the inner loops left)",
     )
     parser.add_argument("--latent-fit-lr", type=float, default=0.01)
+    parser.add_argument(
+        "--fit-lr-decay",
+        choices=("constant", "linear"),
+        default="constant",
+        help="the joint and latent fits' learning rate: constant, or linearly to zero",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--planner-options",
@@ -294,6 +305,7 @@ def main(argv: list[str] | None = None) -> int:
             joint_fit_learning_rate=args.joint_fit_lr,
             latent_fit_steps=args.latent_fit_steps,
             latent_fit_learning_rate=args.latent_fit_lr,
+            fit_learning_rate_decay=args.fit_lr_decay,
             seed=args.seed,
         )
         provenance = run_meta_training(

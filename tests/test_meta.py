@@ -136,3 +136,14 @@ def test_meta_episode_depends_only_on_its_seed(tiny_meta_model):
 def test_unknown_meta_model_names_the_choices():
     with pytest.raises(ControllerError, match="no meta-trained model 'nothing'"):
         make_controller("meta:nothing")
+
+
+def test_fit_flags_reach_the_config_and_the_provenance_command(tiny_experts, tmp_path):
+    experts = [str(tiny_experts / "default"), str(tiny_experts / "slippery")]
+    out = tmp_path / "fitted"
+    fit = ["--joint-fit-steps", "3", "--joint-fit-lr", "0.001", "--fit-lr-decay", "linear"]
+    assert main(["--experts", *experts, "--iterations", "2", *fit, "--out", str(out)]) == 0
+    provenance = json.loads((out / "meta.json").read_text())["provenance"]
+    assert provenance["reptile"]["joint_fit_steps"] == 3
+    assert provenance["reptile"]["fit_learning_rate_decay"] == "linear"
+    assert " ".join(fit) in provenance["command"]

@@ -57,6 +57,7 @@ META_MODEL_FILE_VERSION = 1
 
 InnerOptimizerName = Literal["adam", "sgd"]
 LossUnits = Literal["pooled", "condition"]
+FitDecay = Literal["constant", "linear"]
 #: With ``loss_units="condition"``, a state entry that barely changes in one condition (a
 #: locked joint's velocity) is weighted as if its spread were this fraction of the pooled.
 MIN_CONDITION_SPREAD = 0.2
@@ -84,6 +85,9 @@ class ReptileConfig:
     ``latent_fit_steps`` > 0 adds a last phase: θ* frozen, each condition's latent is fitted
     to it by ``latent_fit_steps`` Adam steps (``latent_fit_learning_rate``) on minibatches
     of that condition's data.
+    ``fit_learning_rate_decay="linear"`` takes both fits' learning rates linearly to zero
+    over their steps, as the outer step is, so they end on a settled θ* rather than on
+    the noise of their last minibatches.
     The outer loop leaves each latent as its last inner loop ended, fitted to that loop's
     adapted weights rather than to θ*, which is what the adapter starts from.
     """
@@ -104,6 +108,7 @@ class ReptileConfig:
     joint_fit_learning_rate: float = 1e-4
     latent_fit_steps: int = 0
     latent_fit_learning_rate: float = 0.01
+    fit_learning_rate_decay: FitDecay = "constant"
     seed: int = 0
     log_every: int = 100
 
@@ -125,6 +130,11 @@ class ReptileConfig:
         if self.joint_fit_steps < 0 or self.joint_fit_learning_rate <= 0.0:
             raise ValueError(
                 f"joint_fit_steps must be >= 0 and joint_fit_learning_rate positive in {self}"
+            )
+        if self.fit_learning_rate_decay not in ("constant", "linear"):
+            raise ValueError(
+                "fit_learning_rate_decay must be 'constant' or 'linear', "
+                f"got {self.fit_learning_rate_decay!r}"
             )
         if self.latent_fit_steps < 0 or self.latent_fit_learning_rate <= 0.0:
             raise ValueError(
@@ -754,7 +764,10 @@ def _fit_after_outer_loop(
     before = heldout_losses()
     trained = [*weights, *task_latents] if fit_weights else task_latents
     optimizer = torch.optim.Adam(trained, lr=learning_rate)
+    decay = config.fit_learning_rate_decay == "linear"
     for step in range(steps):
+        if decay:
+            optimizer.param_groups[0]["lr"] = learning_rate * (1.0 - step / steps)
         index = step % len(tasks)
         task = tasks[index]
         inputs, targets = _minibatch(task, config.inner_batch_size, generator)

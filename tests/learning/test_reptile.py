@@ -189,6 +189,33 @@ def test_joint_fit_trains_weights_and_latents_and_lowers_each_heldout_loss(brief
         assert int(np.argmin(losses)) == index, losses
 
 
+def test_linear_decay_settles_a_fit_that_a_constant_rate_leaves_noisy():
+    # Noisy targets: at a large constant rate Adam keeps jumping around the best fit.
+    noisy = [
+        TransitionArrays(
+            arrays.states,
+            arrays.actions,
+            arrays.next_states
+            + np.random.default_rng(7 + index)
+            .normal(0.0, 0.05, arrays.next_states.shape)
+            .astype(np.float32),
+        )
+        for index, arrays in enumerate(FIT_DATA)
+    ]
+    losses = {}
+    for decay in ("constant", "linear"):
+        config = ReptileConfig(
+            **BRIEF,
+            joint_fit_steps=400,
+            joint_fit_learning_rate=3e-2,
+            fit_learning_rate_decay=decay,
+        )
+        fitted = meta_train(noisy, config, hidden_sizes=(16,), heldout=FIT_HELDOUT)
+        losses[decay] = fitted.metadata["meta_training"]["joint_fit"]["heldout_loss_after"]
+    for name, loss in losses["linear"].items():
+        assert loss < 0.7 * losses["constant"][name], losses
+
+
 def test_accepts_transition_datasets_and_evaluates_their_heldout_split():
     datasets = []
     for seed, theta in enumerate(THETAS[:2]):
@@ -312,6 +339,7 @@ def test_inner_sgd_is_plain_gradient_descent():
         {"joint_fit_steps": -1},
         {"joint_fit_learning_rate": -1e-4},
         {"latent_fit_learning_rate": 0.0},
+        {"fit_learning_rate_decay": "cosine"},
     ],
 )
 def test_invalid_configs_are_refused(settings):
