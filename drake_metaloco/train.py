@@ -271,7 +271,12 @@ class Trainer:
         ):
             raise TrainingError(f"{path} is not a drake_metaloco training checkpoint")
         # Only the number of MPC episodes may change on resume: a run can be extended.
-        saved = dict(checkpoint["config"], episodes=self.config.episodes)
+        # Settings added since the checkpoint was written take their defaults, as it ran.
+        try:
+            saved = TrainingConfig.from_dict(checkpoint["config"]).to_dict()
+        except (TypeError, ValueError) as error:
+            raise TrainingError(f"{path} holds an unreadable configuration: {error}") from None
+        saved["episodes"] = self.config.episodes
         if saved != self.config.to_dict():
             raise TrainingError(
                 f"{path} was made with another configuration; resume with the same "

@@ -129,6 +129,16 @@ def test_resume_refuses_a_mismatched_or_corrupted_checkpoint(tmp_path):
         train(tiny_config(episodes=0), tmp_path / "run", resume=True, progress=False)
 
 
+def test_a_checkpoint_from_before_a_new_setting_resumes_with_its_default(tmp_path):
+    train(tiny_config(episodes=0), tmp_path / "run", progress=False)
+    path = tmp_path / "run" / "checkpoint.pt"
+    checkpoint = torch.load(path, weights_only=False)
+    del checkpoint["config"]["mpc"]["action_half_range"]  # written before it existed
+    torch.save(checkpoint, path)
+    resumed = train(tiny_config(episodes=1), tmp_path / "run", resume=True, progress=False)
+    assert resumed.next_episode == 3
+
+
 def test_train_command_reports_bad_input_with_exit_code_2(tmp_path):
     def run(*args):
         return subprocess.run(
