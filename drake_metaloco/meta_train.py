@@ -18,7 +18,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import torch
 from tqdm import tqdm
@@ -30,7 +30,7 @@ from drake_metaloco.learning.adaptation import AdaptationConfig
 from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.dataset import TransitionDataset
 from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig
-from drake_metaloco.learning.reptile import ReptileConfig, meta_train
+from drake_metaloco.learning.reptile import FitDecay, ReptileConfig, meta_train
 from drake_metaloco.train import DATASET_FILE, git_commit
 
 
@@ -268,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--latent-fit-lr", type=float, default=0.01)
     parser.add_argument(
         "--fit-lr-decay",
-        choices=("constant", "linear"),
+        choices=get_args(FitDecay),
         default="constant",
         help="the joint and latent fits' learning rate: constant, or linearly to zero",
     )

@@ -37,7 +37,7 @@ import os
 import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 import torch
@@ -131,9 +131,9 @@ class ReptileConfig:
             raise ValueError(
                 f"joint_fit_steps must be >= 0 and joint_fit_learning_rate positive in {self}"
             )
-        if self.fit_learning_rate_decay not in ("constant", "linear"):
+        if self.fit_learning_rate_decay not in get_args(FitDecay):
             raise ValueError(
-                "fit_learning_rate_decay must be 'constant' or 'linear', "
+                f"fit_learning_rate_decay must be one of {get_args(FitDecay)}, "
                 f"got {self.fit_learning_rate_decay!r}"
             )
         if self.latent_fit_steps < 0 or self.latent_fit_learning_rate <= 0.0:
