@@ -179,8 +179,7 @@ def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> Mpc
         make_mpc_planner(
             ForwardModel(ForwardModelConfig(state_dim=34, action_dim=robot.NUM_JOINTS)),
             merged,
-            robot.action_lower_limits(merged.action_half_range),
-            robot.action_upper_limits(merged.action_half_range),
+            *robot.action_limits(merged.action_half_range, merged.nominal_joint_positions),
         )
     except (TypeError, ValueError) as error:
         raise MetaTrainingError(f"invalid --planner-options {options}: {error}") from None

@@ -84,17 +84,38 @@ def nominal_joint_positions() -> np.ndarray:
     return np.tile(NOMINAL_LEG_POSE, len(LEG_NAMES)).astype(float)
 
 
-def action_lower_limits(half_range: Sequence[float] | None = None) -> np.ndarray:
-    """The lowest joint targets: nominal minus `half_range` (default `ACTION_HALF_RANGE`)
-    per (hip roll, hip pitch, knee), never below the joint limits."""
+def action_lower_limits(
+    half_range: Sequence[float] | None = None, center: Sequence[float] | None = None
+) -> np.ndarray:
+    """The lowest joint targets: `center` (default the nominal pose) minus `half_range`
+    (default `ACTION_HALF_RANGE`) per (hip roll, hip pitch, knee), never below the joint
+    limits."""
     box = np.tile(ACTION_HALF_RANGE if half_range is None else half_range, len(LEG_NAMES))
-    return np.maximum(nominal_joint_positions() - box, joint_position_lower_limits())
+    return np.maximum(_action_center(center) - box, joint_position_lower_limits())
 
 
-def action_upper_limits(half_range: Sequence[float] | None = None) -> np.ndarray:
+def action_upper_limits(
+    half_range: Sequence[float] | None = None, center: Sequence[float] | None = None
+) -> np.ndarray:
     """The highest joint targets; see `action_lower_limits`."""
     box = np.tile(ACTION_HALF_RANGE if half_range is None else half_range, len(LEG_NAMES))
-    return np.minimum(nominal_joint_positions() + box, joint_position_upper_limits())
+    return np.minimum(_action_center(center) + box, joint_position_upper_limits())
+
+
+def action_limits(
+    half_range: Sequence[float] | None = None, center: Sequence[float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper): see `action_lower_limits`."""
+    return action_lower_limits(half_range, center), action_upper_limits(half_range, center)
+
+
+def _action_center(center: Sequence[float] | None) -> np.ndarray:
+    if center is None:
+        return nominal_joint_positions()
+    center = np.asarray(center, dtype=float)
+    if center.shape != (NUM_JOINTS,):
+        raise ValueError(f"an action box centre needs {NUM_JOINTS} angles, got {center.shape}")
+    return center
 
 
 def joint_position_lower_limits() -> np.ndarray:

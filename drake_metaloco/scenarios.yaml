@@ -42,6 +42,12 @@ amputation:
   amputations:
     - {leg: front_right, start_s: 0.0}
 
+amputation_rear_left:
+  description: "Rear-left lower leg missing from the start: the centre of mass starts outside the three feet."
+  controller: "expert:amputation"
+  amputations:
+    - {leg: rear_left, start_s: 0.0}
+
 decreasing_friction:
   description: "Friction decreasing linearly from 0.8 to 0.1 over 10 s."
   friction: {times_s: [0.0, 10.0], values: [0.8, 0.1]}

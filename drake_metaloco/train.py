@@ -31,7 +31,12 @@ import torch
 from tqdm import tqdm
 
 from drake_metaloco import robot
-from drake_metaloco.controllers.mpc import EXPERT_CONFIG_FILE, EXPERT_MODEL_FILE, MpcController
+from drake_metaloco.controllers.mpc import (
+    EXPERT_CONFIG_FILE,
+    EXPERT_MODEL_FILE,
+    MpcController,
+    resolve_expert,
+)
 from drake_metaloco.controllers.simple import RandomController
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeLog, EpisodeRunner, episode_metrics
@@ -94,6 +99,10 @@ class TrainingConfig:
     learning_rate: float = 1e-3
     heldout_fraction: float = 0.1
     mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
+    # Fine-tuning: start from this expert's weights (a shipped name or a directory) and,
+    # with `init_data`, from its dataset too.
+    init_from: str | None = None
+    init_data: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -114,6 +123,7 @@ def default_mpc_config(
     constrained: bool = True,
     reward_options: dict[str, Any] | None = None,
     action_half_range: Sequence[float] | None = None,
+    nominal_joint_positions: Sequence[float] | None = None,
 ) -> MpcConfig:
     """The MPC that training uses unless told otherwise (see the README for why)."""
     if planner not in PLANNER_BUDGETS:
@@ -126,6 +136,7 @@ def default_mpc_config(
                 "reward_options": DEFAULT_REWARD_OPTIONS | (reward_options or {}),
                 "constrained": constrained,
                 "action_half_range": action_half_range,
+                "nominal_joint_positions": nominal_joint_positions,
             }
         )
     except ValueError as error:
@@ -135,6 +146,16 @@ def default_mpc_config(
     except (TypeError, ValueError) as error:
         raise TrainingError(f"invalid --reward options: {error}") from None
     return config
+
+
+def _three_leg_stance(scenario) -> list[float]:
+    """The optimised stance for the lower leg the scenario amputates from the start."""
+    from drake_metaloco.stance import optimize_three_leg_stance
+
+    legs = [a.leg for a in scenario.amputations if a.start_s == 0.0]
+    if len(legs) != 1:
+        raise TrainingError("--three-leg-stance needs a condition with one leg amputated at 0 s")
+    return [float(v) for v in optimize_three_leg_stance(legs[0]).joint_positions]
 
 
 def git_commit() -> str:
@@ -165,7 +186,10 @@ class Trainer:
         self.config = config
         self.out = out
         scenario = load_scenario(config.condition)
-        random_controller = RandomController(action_half_range=config.mpc.action_half_range)
+        random_controller = RandomController(
+            action_half_range=config.mpc.action_half_range,
+            nominal_joint_positions=config.mpc.nominal_joint_positions,
+        )
         self._random_runner = EpisodeRunner(MakeScenarioDiagram(scenario, random_controller))
         with torch.random.fork_rng():  # seeded initial weights, global RNG untouched
             torch.manual_seed(config.seed)
@@ -178,10 +202,27 @@ class Trainer:
         self.dataset = TransitionDataset(
             OBSERVATION_SIZE, robot.NUM_JOINTS, heldout_fraction=config.heldout_fraction
         )
+        if config.init_from is not None:
+            self._start_from_expert(config.init_from, with_data=config.init_data)
         self.generator = torch.Generator().manual_seed(config.seed)
         self.rows: list[dict[str, Any]] = []
         self.elapsed_s = 0.0
         self.git_commits = [git_commit()]  # the code each (resumed) part ran
+
+    def _start_from_expert(self, spec: str, *, with_data: bool) -> None:
+        try:
+            directory = resolve_expert(spec)
+        except FileNotFoundError:
+            raise TrainingError(f"--init-from: no expert {spec!r}") from None
+        try:
+            source = ForwardModel.load(directory / EXPERT_MODEL_FILE)
+            self.model.load_state_dict(source.state_dict())
+        except (RuntimeError, ValueError) as error:
+            raise TrainingError(f"--init-from {spec}: {error}") from None
+        if with_data:
+            if not (directory / DATASET_FILE).is_file():
+                raise TrainingError(f"--init-data: expert {spec!r} ships no {DATASET_FILE}")
+            self.dataset = TransitionDataset.load(directory / DATASET_FILE)
 
     @property
     def next_episode(self) -> int:
@@ -202,8 +243,10 @@ class Trainer:
         else:
             runner, controller = self._mpc_runner, "mpc"
             train_start = time.perf_counter()
-            # Statistics of all data so far; the weights are retrained right after.
-            self.model.set_normalization(self.dataset, overwrite=True)
+            # Statistics of all data so far; the weights are retrained right after. A
+            # fine-tuned model keeps the statistics its starting weights were trained under.
+            if self.config.init_from is None:
+                self.model.set_normalization(self.dataset, overwrite=True)
             losses = fit_forward_model(
                 self.model,
                 self.dataset,
@@ -317,7 +360,9 @@ class Trainer:
             "mpc": self.config.mpc.to_dict(),
             "training": {
                 "command": "python -m drake_metaloco.train "
-                + " ".join(f"{flag} {value}" for flag, value in self._command_flags().items()),
+                + " ".join(
+                    f"{flag} {value}".strip() for flag, value in self._command_flags().items()
+                ),
                 "config": self.config.to_dict(),
                 "git_commit": self.git_commits[0],
                 "git_commits_of_resumed_parts": self.git_commits[1:],
@@ -337,7 +382,7 @@ class Trainer:
         _atomic_write_text(previous, json.dumps(expert, indent=2) + "\n")
 
     def _command_flags(self) -> dict[str, Any]:
-        return {
+        flags = {
             "--condition": self.config.condition,
             "--episodes": self.config.episodes,
             "--random-episodes": self.config.random_episodes,
@@ -346,8 +391,18 @@ class Trainer:
             "--epochs": self.config.epochs_per_episode,
             "--planner": self.config.mpc.planner,
             "--reward": "'" + json.dumps(self.config.mpc.reward_options) + "'",
-            "--out": str(self.out),
-        } | ({"--unconstrained": ""} if not self.config.mpc.constrained else {})
+        }
+        if self.config.mpc.action_half_range is not None:
+            flags["--action-half-range"] = " ".join(map(str, self.config.mpc.action_half_range))
+        if self.config.mpc.nominal_joint_positions is not None:
+            flags["--three-leg-stance"] = ""
+        if self.config.init_from is not None:
+            flags["--init-from"] = self.config.init_from
+        if self.config.init_data:
+            flags["--init-data"] = ""
+        if not self.config.mpc.constrained:
+            flags["--unconstrained"] = ""
+        return flags | {"--out": str(self.out)}
 
     def plot_learning_curve(self) -> None:
         import matplotlib
@@ -469,6 +524,20 @@ def _parser() -> argparse.ArgumentParser:
         help="joint-target box around the nominal pose, rad (default: the authors' "
         f"{' '.join(map(str, robot.ACTION_HALF_RANGE))})",
     )
+    parser.add_argument(
+        "--three-leg-stance",
+        action="store_true",
+        help="centre the action box on the stance that maximises the support margin "
+        "without the condition's amputated lower leg (python -m drake_metaloco.stance)",
+    )
+    parser.add_argument(
+        "--init-from",
+        metavar="EXPERT",
+        help="fine-tune: start from this expert's weights (a shipped name or a directory)",
+    )
+    parser.add_argument(
+        "--init-data", action="store_true", help="with --init-from: start from its dataset too"
+    )
     parser.add_argument("--epochs", type=int, default=5, help="epochs after each episode")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -488,7 +557,9 @@ def main(argv: list[str] | None = None) -> int:
             args.episodes = DEFAULT_EPISODES if args.episodes is None else args.episodes
             if args.episodes < 0 or args.random_episodes < 1:
                 raise TrainingError("need --episodes >= 0 and --random-episodes >= 1")
-            load_scenario(args.condition)  # validates the name
+            scenario = load_scenario(args.condition)  # validates the name
+            if args.init_data and args.init_from is None:
+                raise TrainingError("--init-data needs --init-from")
             config = TrainingConfig(
                 condition=args.condition,
                 episodes=args.episodes,
@@ -501,7 +572,12 @@ def main(argv: list[str] | None = None) -> int:
                     constrained=not args.unconstrained,
                     reward_options=args.reward,
                     action_half_range=args.action_half_range,
+                    nominal_joint_positions=(
+                        _three_leg_stance(scenario) if args.three_leg_stance else None
+                    ),
                 ),
+                init_from=args.init_from,
+                init_data=args.init_data,
             )
         trainer = train(config, args.out, resume=args.resume)
     except (TrainingError, ScenarioError) as error:

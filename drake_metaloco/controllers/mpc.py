@@ -82,8 +82,7 @@ class MpcController(JointTargetController):
         self._planner = make_mpc_planner(
             self._model,
             config,
-            robot.action_lower_limits(config.action_half_range),
-            robot.action_upper_limits(config.action_half_range),
+            *robot.action_limits(config.action_half_range, config.nominal_joint_positions),
             device=self._device,
         )
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make(None))

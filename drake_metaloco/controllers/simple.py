@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 from pydrake.systems.framework import Context, State
@@ -12,10 +14,19 @@ from drake_metaloco.learning.agent import MpcConfig, make_action_sampler
 
 
 class StandController(JointTargetController):
-    """Holds the nominal standing pose."""
+    """Holds the nominal standing pose, or `nominal_joint_positions` (e.g. a three-legged
+    stance) when given."""
+
+    def __init__(self, *, nominal_joint_positions: Sequence[float] | None = None) -> None:
+        super().__init__()
+        self._pose = (
+            robot.nominal_joint_positions()
+            if nominal_joint_positions is None
+            else np.asarray(nominal_joint_positions, dtype=float)
+        )
 
     def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
-        return robot.nominal_joint_positions()
+        return self._pose.copy()
 
 
 class RandomController(JointTargetController):
@@ -30,13 +41,12 @@ class RandomController(JointTargetController):
         *,
         constrained: bool = True,
         action_half_range: tuple[float, float, float] | None = None,
+        nominal_joint_positions: Sequence[float] | None = None,
     ) -> None:
         super().__init__()
         config = MpcConfig(constrained=constrained, control_period_s=CONTROL_PERIOD_S)
         self._sampler = make_action_sampler(
-            robot.action_lower_limits(action_half_range),
-            robot.action_upper_limits(action_half_range),
-            config,
+            *robot.action_limits(action_half_range, nominal_joint_positions), config
         )
         self._generator = torch.Generator()  # scratch: reseeded from the context every step
 

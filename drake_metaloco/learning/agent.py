@@ -39,6 +39,9 @@ class MpcConfig:
     # Half-width of the joint-target box around the nominal pose per joint type
     # (hip roll, hip pitch, knee); None is the authors' box, `robot.ACTION_HALF_RANGE`.
     action_half_range: tuple[float, float, float] | None = None
+    # Centre of that box, 12 joint angles in the robot's joint order; None is the
+    # four-legged nominal pose. A three-legged stance (`drake_metaloco.stance`) goes here.
+    nominal_joint_positions: tuple[float, ...] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -57,7 +60,16 @@ class MpcConfig:
                     f"got {values['action_half_range']!r}"
                 )
             values["action_half_range"] = half_range
+        if values.get("nominal_joint_positions") is not None:
+            center = tuple(float(v) for v in values["nominal_joint_positions"])
+            if len(center) != 12 or not all(np.isfinite(center)):
+                raise ValueError(
+                    "nominal_joint_positions needs 12 finite joint angles (rad), "
+                    f"got {values['nominal_joint_positions']!r}"
+                )
+            values["nominal_joint_positions"] = center
         return cls(**values)
+
 
 
 def make_action_sampler(
