@@ -26,6 +26,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from drake_metaloco import robot
+from drake_metaloco.learning.mirror import Mirror
 
 OBSERVATION_NAMES: tuple[str, ...] = (
     tuple(f"{name}_q" for name in robot.JOINT_NAMES)
@@ -40,6 +41,27 @@ JOINT_VELOCITY_SLICE = slice(robot.NUM_JOINTS, 2 * robot.NUM_JOINTS)
 ROLL, PITCH, YAW = (OBSERVATION_NAMES.index(name) for name in ("roll", "pitch", "yaw"))
 FORWARD_VELOCITY = OBSERVATION_NAMES.index("forward_velocity")
 HEIGHT = OBSERVATION_NAMES.index("height")
+
+
+# Entries whose sign flips in the mirror image (y -> -y): angles and rates about x and z,
+# and the lateral velocity. Hip-roll joints turn about x.
+_MIRROR_NEGATED = ("roll", "yaw", "roll_rate", "yaw_rate", "lateral_velocity")
+
+
+def _mirror_negates(name: str) -> bool:
+    return name in _MIRROR_NEGATED or "_hip_roll_" in name
+
+
+def observation_mirror() -> Mirror:
+    """The observation of the mirror-image robot (left and right swapped)."""
+    return Mirror.from_names(OBSERVATION_NAMES, robot.mirrored_name, _mirror_negates)
+
+
+def action_mirror() -> Mirror:
+    """The joint targets of the mirror-image robot."""
+    return Mirror.from_names(
+        robot.JOINT_NAMES, robot.mirrored_name, lambda name: robot.joint_type(name) == "hip_roll"
+    )
 
 
 def observation_from_state(

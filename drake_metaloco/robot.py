@@ -126,6 +126,25 @@ def joint_position_upper_limits() -> np.ndarray:
     return np.array([POSITION_UPPER_LIMITS[joint_type(name)] for name in JOINT_NAMES])
 
 
+def mirrored_name(name: str) -> str:
+    """The name of the entry mirrored across the sagittal plane: left and right swapped."""
+    for side, other in (("_left", "_right"), ("_right", "_left")):
+        if side in name:
+            return name.replace(side, other)
+    return name
+
+
+def mirrored_joint_positions(joint_positions: Sequence[float]) -> np.ndarray:
+    """Joint angles (or velocities) of the mirror-image pose: legs swapped left for right,
+    hip roll (axis x) negated, hip pitch and knee (axis y) kept."""
+    values = np.asarray(joint_positions, dtype=float)
+    if values.shape[-1] != NUM_JOINTS:
+        raise ValueError(f"expected {NUM_JOINTS} joint values, got shape {values.shape}")
+    source = [JOINT_NAMES.index(mirrored_name(name)) for name in JOINT_NAMES]
+    signs = np.array([-1.0 if joint_type(name) == "hip_roll" else 1.0 for name in JOINT_NAMES])
+    return values[..., source] * signs
+
+
 def joint_type(joint_name: str) -> str:
     """The joint type ("hip_roll", "hip_pitch" or "knee") of a joint name."""
     for candidate in JOINT_TYPES:

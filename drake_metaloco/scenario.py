@@ -5,6 +5,7 @@ scenario can be overridden a second time by YAML text, as in Drake's `hardware_s
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real types.
+import copy
 import dataclasses
 import math
 from importlib import resources
@@ -141,6 +142,32 @@ def load_scenario(
         raise ScenarioError(f"invalid scenario {name!r} in {source}: {_one_line(error)}") from None
     validate_scenario(scenario)
     return scenario
+
+
+def mirror_scenario(scenario: Scenario) -> Scenario:
+    """The scenario mirrored across the robot's sagittal plane (y -> -y): lateral forces
+    reversed, faults and amputations moved to the other side, a blocked hip-roll angle
+    negated. Friction and the forward command are their own mirror images."""
+    mirrored = copy.deepcopy(scenario)
+    for push in mirrored.pushes:
+        push.force_N = [push.force_N[0], -push.force_N[1], push.force_N[2]]
+    for fault in mirrored.motor_faults:
+        fault.joint = robot.mirrored_name(fault.joint)
+        if fault.angle_rad is not None and robot.joint_type(fault.joint) == "hip_roll":
+            fault.angle_rad = -fault.angle_rad
+    for amputation in mirrored.amputations:
+        amputation.leg = robot.mirrored_name(amputation.leg)
+    if scenario.description:
+        mirrored.description = f"Mirror image of: {scenario.description}"
+    return mirrored
+
+
+def is_own_mirror_image(scenario: Scenario) -> bool:
+    """Whether mirroring changes nothing but the description (e.g. flat ground)."""
+    mirrored = mirror_scenario(scenario)
+    # Only these fields change in a mirror image (MultibodyPlantConfig has no __eq__).
+    changed = ("pushes", "motor_faults", "amputations")
+    return all(getattr(mirrored, name) == getattr(scenario, name) for name in changed)
 
 
 def _one_line(error: BaseException) -> str:
