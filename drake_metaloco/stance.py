@@ -74,7 +74,9 @@ class _Kinematics:
         self.plant.Finalize()
         self.context = self.plant.CreateDefaultContext()
         self.base = self.plant.GetBodyByName(robot.BASE_BODY_NAME)
-        self.plant.GetBodyByName(robot.lower_leg_body_name(missing_leg)).SetSpatialInertiaInBodyFrame(
+        self.plant.GetBodyByName(
+            robot.lower_leg_body_name(missing_leg)
+        ).SetSpatialInertiaInBodyFrame(
             self.context, SpatialInertia.SolidSphereWithMass(_AMPUTATED_MASS_KG, 0.005)
         )
         self.joints = [self.plant.GetJointByName(name) for name in robot.JOINT_NAMES]
@@ -218,16 +220,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--base-height", type=float, default=DEFAULT_BASE_HEIGHT_M)
     args = parser.parse_args(argv)
     if args.leg not in robot.LEG_NAMES:
-        print(f"error: unknown leg {args.leg!r}; valid legs: {', '.join(robot.LEG_NAMES)}",
-              file=sys.stderr)
+        print(
+            f"error: unknown leg {args.leg!r}; valid legs: {', '.join(robot.LEG_NAMES)}",
+            file=sys.stderr,
+        )
         return 2
     nominal_margin, *_ = evaluate_stance(
-        args.leg, _feet_down(robot.nominal_joint_positions(), args.leg, args.base_height),
+        args.leg,
+        _feet_down(robot.nominal_joint_positions(), args.leg, args.base_height),
         args.base_height,
     )
     stance = optimize_three_leg_stance(args.leg, base_height=args.base_height)
-    print(f"missing {args.leg}: margin {nominal_margin * 1e3:+.1f} mm at the nominal pose, "
-          f"{stance.margin_m * 1e3:+.1f} mm at the optimised stance")
+    print(
+        f"missing {args.leg}: margin {nominal_margin * 1e3:+.1f} mm at the nominal pose, "
+        f"{stance.margin_m * 1e3:+.1f} mm at the optimised stance"
+    )
     print("joint positions:", " ".join(f"{v:.4f}" for v in stance.joint_positions))
     return 0
 

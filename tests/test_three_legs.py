@@ -66,8 +66,10 @@ def test_stance_puts_the_centre_of_mass_inside_the_three_feet_by_its_margin(leg)
         if other == leg:
             continue
         foot = plant.CalcPointsPositions(
-            context, plant.GetBodyByName(f"{other}_lower_leg").body_frame(),
-            [0, 0, -robot.LOWER_LEG_LENGTH], plant.world_frame(),
+            context,
+            plant.GetBodyByName(f"{other}_lower_leg").body_frame(),
+            [0, 0, -robot.LOWER_LEG_LENGTH],
+            plant.world_frame(),
         ).ravel()
         assert foot[2] == pytest.approx(robot.FOOT_RADIUS, abs=1e-4)  # on the ground
         feet.append(foot[:2])

@@ -71,7 +71,6 @@ class MpcConfig:
         return cls(**values)
 
 
-
 def make_action_sampler(
     lower: np.ndarray,
     upper: np.ndarray,
