@@ -911,10 +911,12 @@ def _condition_names_of(rows, label: str) -> list[str]:
     from drake_metaloco.controllers.meta_adapter import resolve_meta_model
 
     controller = next(row["controller"] for row in rows if row["row"] == label)
+    from drake_metaloco.controllers.meta_adapter import META_MODEL_FILE
+    from drake_metaloco.learning.reptile import MetaModel
+
     try:
         directory = resolve_meta_model(controller.removeprefix("meta:"))
-        settings = json.loads((directory / "meta.json").read_text())
-        return [Path(p).name for p in settings["provenance"]["experts"]]
+        return list(MetaModel.load(directory / META_MODEL_FILE).condition_names)
     except (FileNotFoundError, KeyError, ValueError):
         return []
 

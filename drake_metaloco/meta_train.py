@@ -58,6 +58,52 @@ def load_expert_datasets(experts: list[str]) -> tuple[list[TransitionDataset], l
     return datasets, directories
 
 
+MIRRORED_SUFFIX = "_mirrored"
+
+
+@dataclasses.dataclass
+class Condition:
+    """One meta-training condition: its data and the action-box centre its expert used."""
+
+    name: str
+    dataset: TransitionDataset
+    nominal_joint_positions: tuple[float, ...] | None
+
+
+def expert_conditions(
+    experts: list[str], datasets: list[TransitionDataset], directories: list[Path], mirror: bool
+) -> list[Condition]:
+    """One condition per expert; with `mirror`, every expert's data mirrored left for
+    right too: added to its own condition when the expert's scenario is its own mirror
+    image (flat ground: twice the data), else as a condition of its own, NAME_mirrored
+    (a push to the other side, the other leg missing), with the mirrored stance."""
+    from drake_metaloco.learning.mirror import mirror_dataset, with_mirror_images
+    from drake_metaloco.observation import action_mirror, observation_mirror
+    from drake_metaloco.scenario import is_own_mirror_image, load_scenario
+
+    conditions = []
+    for name, dataset, directory in zip(experts, datasets, directories, strict=True):
+        _, mpc_config = load_expert(directory)
+        center = mpc_config.nominal_joint_positions
+        if not mirror:
+            conditions.append(Condition(name, dataset, center))
+            continue
+        condition_name = json.loads((directory / "expert.json").read_text())["training"]["config"][
+            "condition"
+        ]
+        if is_own_mirror_image(load_scenario(condition_name)) and center is None:
+            doubled = with_mirror_images(dataset, observation_mirror(), action_mirror())
+            conditions.append(Condition(name, doubled, center))
+        else:
+            mirrored = mirror_dataset(dataset, observation_mirror(), action_mirror())
+            mirrored_center = (
+                None if center is None else tuple(robot.mirrored_joint_positions(center))
+            )
+            conditions.append(Condition(name, dataset, center))
+            conditions.append(Condition(name + MIRRORED_SUFFIX, mirrored, mirrored_center))
+    return conditions
+
+
 def run_meta_training(
     experts: list[str],
     out: Path,
@@ -65,6 +111,7 @@ def run_meta_training(
     *,
     adaptation: AdaptationConfig | None = None,
     planner_options: dict[str, Any] | None = None,
+    mirror: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Meta-trains on the experts' data and writes the meta-trained model to `out`.
@@ -75,6 +122,7 @@ def run_meta_training(
     if len(set(experts)) != len(experts) or not experts:
         raise MetaTrainingError(f"need distinct experts, got {experts}")
     datasets, directories = load_expert_datasets(experts)
+    conditions = expert_conditions(experts, datasets, directories, mirror)
     _, mpc_config = load_expert(directories[0])  # the planner the experts walked with
     if planner_options:
         mpc_config = _with_planner_options(mpc_config, planner_options)
@@ -98,7 +146,12 @@ def run_meta_training(
 
     commit = git_commit()  # the code that runs, read before a long run lets HEAD move
     start = time.perf_counter()
-    meta_model = meta_train(datasets, config, condition_names=experts, progress=report)
+    meta_model = meta_train(
+        [condition.dataset for condition in conditions],
+        config,
+        condition_names=[condition.name for condition in conditions],
+        progress=report,
+    )
     wall_time = time.perf_counter() - start
     bar.n = config.outer_iterations
     bar.close()
@@ -115,6 +168,7 @@ def run_meta_training(
         + f" --meta-step {config.meta_step} --latent-dim {config.latent_dim}"
         + f" --loss-units {config.loss_units}"
         + (" --condition-outputs" if config.condition_outputs else "")
+        + (" --mirror" if mirror else "")
         + (
             f" --joint-fit-steps {config.joint_fit_steps}"
             f" --joint-fit-lr {config.joint_fit_learning_rate}"
@@ -143,7 +197,7 @@ def run_meta_training(
         "git_commit": commit,
         "wall_time_s": round(wall_time, 1),
         "experts": {name: str(path) for name, path in zip(experts, directories, strict=True)},
-        "transitions": {name: len(d) for name, d in zip(experts, datasets, strict=True)},
+        "transitions": {condition.name: len(condition.dataset) for condition in conditions},
         "reptile": dataclasses.asdict(config),
         "evaluation": {
             key: value
@@ -155,6 +209,11 @@ def run_meta_training(
     meta_model.save(out / META_MODEL_FILE)
     settings = {
         "mpc": mpc_config.to_dict(),
+        # The action-box centre of each condition (None: the four-legged pose); the MPC
+        # plans in the box of the condition the adapter finds most likely.
+        "condition_nominal_joint_positions": {
+            condition.name: condition.nominal_joint_positions for condition in conditions
+        },
         "adaptation": dataclasses.asdict(adaptation),
         "provenance": provenance,
     }
@@ -271,6 +330,12 @@ def main(argv: list[str] | None = None) -> int:
         default="constant",
         help="the joint and latent fits' learning rate: constant, or linearly to zero",
     )
+    parser.add_argument(
+        "--mirror",
+        action="store_true",
+        help="add every expert's data mirrored left for right: to its own condition when "
+        "its scenario is symmetric, else as a condition NAME_mirrored",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--planner-options",
@@ -313,6 +378,7 @@ def main(argv: list[str] | None = None) -> int:
             config,
             adaptation=adaptation_config(args.adapter_options),
             planner_options=args.planner_options,
+            mirror=args.mirror,
         )
     except (MetaTrainingError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)

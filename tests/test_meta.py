@@ -147,3 +147,76 @@ def test_fit_flags_reach_the_config_and_the_provenance_command(tiny_experts, tmp
     assert provenance["reptile"]["joint_fit_steps"] == 3
     assert provenance["reptile"]["fit_learning_rate_decay"] == "linear"
     assert " ".join(fit) in provenance["command"]
+
+
+@pytest.fixture(scope="module")
+def tiny_three_leg_meta_model(tiny_experts, tmp_path_factory):
+    """A tiny meta model of the default expert and a front-right amputation expert with
+    its stance, meta-trained with the mirror images (the front-left condition)."""
+    from drake_metaloco.stance import optimize_three_leg_stance
+
+    root = tmp_path_factory.mktemp("three_legs")
+    mpc = default_mpc_config(
+        "cem",
+        nominal_joint_positions=optimize_three_leg_stance("front_right").joint_positions,
+    )
+    mpc.planner_options = dict(TINY_MPC.planner_options)
+    config = TrainingConfig(
+        condition="amputation",
+        episodes=1,
+        random_episodes=2,
+        episode_duration_s=0.4,
+        epochs_per_episode=1,
+        batch_size=32,
+        mpc=mpc,
+    )
+    train(config, root / "amputation", progress=False)
+    out = root / "meta"
+    run_meta_training(
+        [str(tiny_experts / "default"), str(root / "amputation")],
+        out,
+        ReptileConfig(outer_iterations=10, inner_steps=2, inner_batch_size=32, log_every=5),
+        mirror=True,
+        progress=False,
+    )
+    return out, mpc
+
+
+def test_mirror_adds_the_mirrored_conditions_with_their_stances(
+    tiny_three_leg_meta_model, tiny_experts
+):
+    from drake_metaloco import robot
+    from drake_metaloco.learning.dataset import TransitionDataset
+
+    out, mpc = tiny_three_leg_meta_model
+    settings = json.loads((out / "meta.json").read_text())
+    centers = settings["condition_nominal_joint_positions"]
+    default_name, amputation_name, mirrored_name = centers
+    assert mirrored_name == amputation_name + "_mirrored"
+    assert centers[default_name] is None
+    np.testing.assert_allclose(centers[amputation_name], mpc.nominal_joint_positions)
+    np.testing.assert_allclose(
+        centers[mirrored_name], robot.mirrored_joint_positions(mpc.nominal_joint_positions)
+    )
+    transitions = settings["provenance"]["transitions"]
+    default_data = TransitionDataset.load(tiny_experts / "default" / "dataset.npz")
+    assert transitions[default_name] == 2 * len(default_data)  # flat ground: doubled
+    assert transitions[mirrored_name] == transitions[amputation_name]
+    assert "--mirror" in settings["provenance"]["command"]
+
+
+def test_meta_mpc_plans_in_the_box_of_the_chosen_condition(tiny_three_leg_meta_model):
+    out, _ = tiny_three_leg_meta_model
+    controller = make_controller(f"meta:{out}")
+    limits = controller.mpc.condition_action_limits()
+    assert len(limits) == 3 and not np.allclose(limits[1][0], limits[2][0])
+    scenario = load_scenario("amputation")
+    log = EpisodeRunner(MakeScenarioDiagram(scenario, controller)).run(
+        duration_s=0.4, seed=3, stop_on_fall=False
+    )
+    chosen = log.extras["condition_likelihoods"].argmax(axis=1)
+    # The MPC at step k plans with the adapter's result of step k - 1 (simultaneous updates).
+    for step in range(2, len(log.actions)):
+        lower, upper = limits[chosen[step - 1]]
+        assert np.all(log.actions[step] >= lower - 1e-6), step
+        assert np.all(log.actions[step] <= upper + 1e-6), step

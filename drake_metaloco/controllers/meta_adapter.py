@@ -190,6 +190,7 @@ class MetaController(Diagram):
         mpc_config: MpcConfig,
         adaptation_config: AdaptationConfig | None = None,
         *,
+        condition_centers: list[tuple[float, ...] | None] | None = None,
         device: str = "cpu",
     ) -> None:
         super().__init__()
@@ -198,7 +199,14 @@ class MetaController(Diagram):
             "meta_adapter", MetaAdapterSystem(meta_model, adaptation_config)
         )
         self.mpc = builder.AddNamedSystem(
-            "mpc", MpcController(meta_model.model, mpc_config, device=device, adaptive=True)
+            "mpc",
+            MpcController(
+                meta_model.model,
+                mpc_config,
+                device=device,
+                adaptive=True,
+                condition_centers=condition_centers,
+            ),
         )
         builder.Connect(
             self.adapter.GetOutputPort("adapted_model"), self.mpc.GetInputPort("adapted_model")
@@ -239,12 +247,27 @@ def shipped_meta_models() -> list[str]:
 def load_meta_controller(directory: Path, *, device: str = "cpu") -> MetaController:
     meta_model = MetaModel.load(directory / META_MODEL_FILE, device=device)
     mpc_config, adaptation = MpcConfig(), AdaptationConfig()
+    centers = None
     config_path = directory / META_CONFIG_FILE
     if config_path.is_file():
         try:
             values = json.loads(config_path.read_text())
             mpc_config = MpcConfig.from_dict(values["mpc"])
             adaptation = AdaptationConfig(**values.get("adaptation", {}))
+            by_condition = values.get("condition_nominal_joint_positions")
+            if by_condition is not None:
+                centers = [_center(by_condition[name], name) for name in meta_model.condition_names]
         except (ValueError, KeyError, TypeError) as error:
             raise ValueError(f"{config_path}: {error}") from None
-    return MetaController(meta_model, mpc_config, adaptation, device=device)
+    return MetaController(
+        meta_model, mpc_config, adaptation, condition_centers=centers, device=device
+    )
+
+
+def _center(values: list[float] | None, condition: str) -> tuple[float, ...] | None:
+    if values is None:
+        return None
+    center = tuple(float(v) for v in values)
+    if len(center) != robot.NUM_JOINTS or not np.all(np.isfinite(center)):
+        raise ValueError(f"the box centre of condition {condition!r} needs 12 finite angles")
+    return center

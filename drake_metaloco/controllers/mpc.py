@@ -49,6 +49,9 @@ class MpcController(JointTargetController):
         config: planner, options and reward.
         device: where the planner runs ("cpu" or "cuda").
         adaptive: whether the weights and latent come through `adapted_model`.
+        condition_centers: for an adaptive MPC, the action-box centre of each meta-training
+            condition (None: the config's); it plans in the box of the condition the
+            adapter chose, e.g. a three-legged stance once it finds a leg missing.
     """
 
     def __init__(
@@ -58,6 +61,7 @@ class MpcController(JointTargetController):
         *,
         device: str | torch.device = "cpu",
         adaptive: bool = False,
+        condition_centers: list[tuple[float, ...] | None] | None = None,
     ) -> None:
         super().__init__()
         if model.config.state_dim != 34 or model.config.action_dim != robot.NUM_JOINTS:
@@ -79,14 +83,36 @@ class MpcController(JointTargetController):
         elif model.config.latent_dim:
             raise ValueError("a model with a condition latent needs adaptive=True")
         self._model = model.to(device).eval()
-        self._planner = make_mpc_planner(
-            self._model,
-            config,
-            *robot.action_limits(config.action_half_range, config.nominal_joint_positions),
-            device=self._device,
-        )
+        self._planner = self._make_planner(config.nominal_joint_positions)
+        # One planner per distinct box centre (they share the model), by condition index.
+        self._condition_planners = []
+        if condition_centers is not None:
+            if not adaptive:
+                raise ValueError("condition_centers needs adaptive=True")
+            by_center = {config.nominal_joint_positions: self._planner}
+            for center in condition_centers:
+                center = config.nominal_joint_positions if center is None else tuple(center)
+                if center not in by_center:
+                    by_center[center] = self._make_planner(center)
+                self._condition_planners.append(by_center[center])
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make(None))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
+
+    def _make_planner(self, center: tuple[float, ...] | None):
+        return make_mpc_planner(
+            self._model,
+            self._config,
+            *robot.action_limits(self._config.action_half_range, center),
+            device=self._device,
+        )
+
+    def condition_action_limits(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(lower, upper) of the box the MPC plans in for each meta-training condition
+        (empty unless it was built with `condition_centers`)."""
+        return [
+            (planner.sampler.lower.cpu().numpy(), planner.sampler.upper.cpu().numpy())
+            for planner in self._condition_planners
+        ]
 
     @property
     def model(self) -> ForwardModel:
@@ -106,20 +132,21 @@ class MpcController(JointTargetController):
             self._observation_port.Eval(context), dtype=torch.float32, device=self._device
         )
         command = float(self._command_port.Eval(context)[0])
-        self._planner.generator.manual_seed(
-            self.seed(context) * 1_000_003 + self.step_index(context)
-        )
-        self._planner.warm_start = context.get_abstract_state(self._warm_start_index).get_value()
+        planner = self._planner
         latent = None
         if self._adaptive:
             adapted = self._adapted_model_port.Eval(context)
             load_parameters_into(self._model, adapted.parameters, adapted.delta_normalization)
             latent = adapted.latent.to(self._device)
-        action = self._planner.plan(
+            if self._condition_planners:
+                planner = self._condition_planners[adapted.condition_index]
+        planner.generator.manual_seed(self.seed(context) * 1_000_003 + self.step_index(context))
+        planner.warm_start = context.get_abstract_state(self._warm_start_index).get_value()
+        action = planner.plan(
             observation, torch.tensor(history, dtype=torch.float32), command, latent=latent
         )
         action = action.cpu().double().numpy()
-        state.get_mutable_abstract_state(self._warm_start_index).set_value(self._planner.warm_start)
+        state.get_mutable_abstract_state(self._warm_start_index).set_value(planner.warm_start)
         step_times = context.get_abstract_state(self._step_times_index).get_value()
         elapsed_ms = (time.perf_counter() - start) * 1e3
         state.get_mutable_abstract_state(self._step_times_index).set_value(
