@@ -404,7 +404,21 @@ def _expert_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str
 
 
 AMPUTATION_EXPERT = "expert:amputation"
-AMPUTATION_ROWS = (("default expert", DEFAULT_EXPERT), ("amputation expert", AMPUTATION_EXPERT))
+META_THREE_LEGS = "meta:three_legs"
+AMPUTATION_ROWS = (
+    ("default expert", DEFAULT_EXPERT),
+    ("from scratch, four-legged box", "expert:amputation_from_scratch"),
+    ("default model in the stance box, untrained", "expert:amputation_stance_untrained"),
+    ("stance + fine-tuned from default (amputation expert)", AMPUTATION_EXPERT),
+    ("meta-trained, three legs", META_THREE_LEGS),
+)
+LEGS = ("front_right", "front_left", "rear_left", "rear_right")
+ANY_LEG_ROWS = (
+    ("stand", "stand"),
+    ("default expert", DEFAULT_EXPERT),
+    ("meta-trained, three legs", META_THREE_LEGS),
+)
+PAPER_THREE_LEGS = "walks with a missing leg after 300 episodes in that condition (Fig. 5d)"
 
 
 def _one_scenario_tasks(
@@ -439,12 +453,199 @@ def _amputation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict
     for label, cell in _one_scenario_cells(rows, AMPUTATION_ROWS, "amputation"):
         up = mean_std(row["duration_s"] for row in cell)  # an episode ends at its fall
         summary[label] = cell_summary(cell) | {"time_up_mean_s": up[0], "time_up_std_s": up[1]}
-        paper = PAPER_EXPERT["amputation"] if label == "default expert" else "—"
+        paper = PAPER_THREE_LEGS if label == "default expert" else "—"
         lines.append(
             f"| {label} | {format_cell(summary[label])} | {up[0]:.1f} ± {up[1]:.1f} | {paper} |"
         )
     _bar_plot(summary, out / "distance_on_three_legs.png", "front-right lower leg missing, 10 s")
     return "\n".join(lines), summary
+
+
+def _leg_text(leg: str, start_s: float = 0.0) -> str:
+    return f"{{amputations: [{{leg: {leg}, start_s: {start_s}}}]}}"
+
+
+def _any_leg_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(label, leg, controller, "amputation", s, scenario_text=_leg_text(leg))
+        for label, controller in ANY_LEG_ROWS
+        for leg in LEGS
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _any_leg_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    lines = [
+        "| controller \\ lower leg missing | " + " | ".join(LEGS) + " |",
+        "|---|" + "---|" * len(LEGS),
+    ]
+    summary: dict[str, Any] = {}
+    for label, _ in ANY_LEG_ROWS:
+        cells = []
+        for leg in LEGS:
+            cell = groups.get((label, leg))
+            if cell:
+                up = mean_std(row["duration_s"] for row in cell)
+                summary.setdefault(label, {})[leg] = cell_summary(cell) | {"time_up_mean_s": up[0]}
+                cells.append(f"{format_cell(summary[label][leg])} (up {up[0]:.1f} s)")
+            else:
+                cells.append("–")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines.append(f"\nPaper: {PAPER_THREE_LEGS}; one leg only, no figure per leg.")
+    _grouped_bar_plot(
+        summary,
+        [label for label, _ in ANY_LEG_ROWS],
+        LEGS,
+        out / "distance_per_missing_leg.png",
+        "one lower leg missing from the start",
+    )
+    return "\n".join(lines), summary
+
+
+def leg_loss_time_s(seed: int) -> float:
+    """When the leg is lost in a `leg_loss` episode: 2.0 to 6.0 s in 0.1 s steps, by seed."""
+    return 2.0 + (seed * 37 % 41) / 10.0
+
+
+def _leg_loss_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    label = "meta-trained, three legs"
+    tasks = [
+        EpisodeTask(label, "no damage", META_THREE_LEGS, "default", s, keep_series=True)
+        for s in _seeds(seed, episodes)
+    ]
+    for leg in LEGS:
+        for s in _seeds(seed, episodes):
+            text = _leg_text(leg, leg_loss_time_s(s))
+            tasks.append(
+                EpisodeTask(label, leg, META_THREE_LEGS, "default", s, text, keep_series=True)
+            )
+    return tasks
+
+
+def _leg_loss_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    label = "meta-trained, three legs"
+    names = _condition_names_of(rows, label)
+    lines = [
+        "| lower leg lost | success | distance in 10 s | before the loss | after the loss "
+        "| most likely condition 0.5–1.5 s after the loss |",
+        "|---|---|---|---|---|---|",
+    ]
+    summary: dict[str, Any] = {}
+    for column in ("no damage", *LEGS):
+        cell = groups.get((label, column))
+        if not cell:
+            continue
+        before, after, chosen = [], [], []
+        for row in cell:
+            data = _series_of(row, out)
+            if data is None or column == "no damage":
+                continue
+            loss = leg_loss_time_s(int(row["seed"]))
+            times, x = data["times_s"], data["base_positions"][:, 0]
+            at_loss = int(np.searchsorted(times, loss))
+            if at_loss < len(times):
+                before.append(float(x[at_loss] - x[0]))
+                after.append(float(x[-1] - x[at_loss]))
+            if "condition_likelihoods" in data and names:
+                window = (data["condition_times_s"] >= loss + 0.5) & (
+                    data["condition_times_s"] < loss + 1.5
+                )
+                if window.any():
+                    mean = data["condition_likelihoods"][window].mean(axis=0)
+                    chosen.append(names[int(np.argmax(mean))])
+        summary[column] = cell_summary(cell)
+        if column == "no damage":
+            lines.append(f"| none (four legs) | {format_cell(summary[column])} | | | | |")
+            continue
+        summary[column] |= {
+            "distance_before_loss_mean_m": mean_std(before)[0],
+            "distance_after_loss_mean_m": mean_std(after)[0],
+            "detected_as": {name: chosen.count(name) for name in sorted(set(chosen))},
+        }
+        detected = ", ".join(
+            f"{name} ×{count}" for name, count in summary[column]["detected_as"].items()
+        )
+        lines.append(
+            f"| {column} | {summary[column]['success_rate'] * 100:.0f} % | "
+            f"{summary[column]['distance_mean_m']:.2f} ± {summary[column]['distance_std_m']:.2f} m"
+            f" | {mean_std(before)[0]:.2f} m | {mean_std(after)[0]:.2f} m | {detected} |"
+        )
+    lines.append(
+        "\nThe leg is lost at 2.0–6.0 s (by seed, `leg_loss_time_s`); an episode that falls "
+        "counts its distance up to the fall. Paper: adapts online to the damage it was "
+        "meta-trained on (Sec. V-C); no three-legged figure."
+    )
+    _leg_loss_plot(rows, out, names)
+    return "\n".join(lines), summary
+
+
+def _series_of(row: dict[str, Any], out: Path) -> dict[str, np.ndarray] | None:
+    file = out / SERIES_DIR / EpisodeTask(**_task_fields(row)).series_name
+    if not file.is_file():
+        return None
+    with np.load(file, allow_pickle=False) as data:
+        return {key: data[key] for key in data.files}
+
+
+def _leg_loss_plot(rows: list[dict[str, Any]], out: Path, names: list[str]) -> None:
+    """Mean condition likelihoods against the time since the loss, one panel per leg."""
+    from drake_metaloco.controllers.base import CONTROL_PERIOD_S
+
+    plt = _pyplot()
+    figure, axes = plt.subplots(1, len(LEGS), figsize=(14, 3.2), sharey=True)
+    for axis, leg in zip(axes, LEGS, strict=True):
+        curves = []
+        for row in rows:
+            if row["column"] != leg:
+                continue
+            data = _series_of(row, out)
+            if data is None or "condition_likelihoods" not in data:
+                continue
+            relative = data["condition_times_s"] - leg_loss_time_s(int(row["seed"]))
+            grid = np.arange(-1.0, 3.0, CONTROL_PERIOD_S)
+            likelihoods = data["condition_likelihoods"]
+            curve = np.full((len(grid), likelihoods.shape[1]), np.nan)
+            inside = (grid >= relative[0]) & (grid <= relative[-1])
+            for index in range(likelihoods.shape[1]):
+                curve[inside, index] = np.interp(grid[inside], relative, likelihoods[:, index])
+            curves.append(curve)
+        if not curves:
+            continue
+        mean = np.nanmean(np.array(curves), axis=0)
+        for index in range(mean.shape[1]):
+            name = names[index] if index < len(names) else f"condition {index}"
+            axis.plot(grid, _smooth(mean[:, index], 5), label=name)
+        axis.axvline(0.0, color="k", lw=0.8, ls="--")
+        axis.set_title(f"{leg} lower leg lost ({len(curves)} episodes)", fontsize=9)
+        axis.set_xlabel("time since the loss (s)")
+        axis.grid(alpha=0.3)
+    axes[0].set_ylabel("condition likelihood")
+    axes[-1].legend(fontsize=6)
+    figure.tight_layout()
+    figure.savefig(out / "leg_loss_likelihoods.png", dpi=110)
+    plt.close(figure)
+
+
+def _grouped_bar_plot(summary, labels, columns, path: Path, title: str) -> None:
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(9, 3.8))
+    width = 0.8 / len(labels)
+    for index, label in enumerate(labels):
+        cells = summary.get(label, {})
+        means = [cells.get(c, {}).get("distance_mean_m", np.nan) for c in columns]
+        stds = [cells.get(c, {}).get("distance_std_m", np.nan) for c in columns]
+        positions = np.arange(len(columns)) + (index - len(labels) / 2 + 0.5) * width
+        axis.bar(positions, means, width, yerr=stds, capsize=2, label=label)
+    axis.set_xticks(range(len(columns)), columns)
+    axis.set_ylabel("distance in 10 s (m)")
+    axis.set_title(title, fontsize=9)
+    axis.legend(fontsize=7)
+    axis.grid(axis="y", alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
 
 
 def _ablation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
@@ -971,12 +1172,28 @@ STUDIES: dict[str, Study] = {
         ),
         Study(
             "amputation",
-            "three legs: the default expert vs the expert trained without its front-right "
-            "lower leg",
+            "three legs (front-right lower leg missing): the default expert, the expert "
+            "trained from scratch, and the stance and fine-tuning that make it walk",
             10,
             _amputation_tasks,
             _amputation_report,
             records_evaluation_of=(AMPUTATION_EXPERT,),
+        ),
+        Study(
+            "amputation_any_leg",
+            "each of the four lower legs missing from the start: one controller for all, "
+            "against stand and the default expert",
+            10,
+            _any_leg_tasks,
+            _any_leg_report,
+        ),
+        Study(
+            "leg_loss",
+            "a lower leg lost at 2–6 s of a walk on four legs: the three-legs meta-model "
+            "recognising the loss and walking on",
+            10,
+            _leg_loss_tasks,
+            _leg_loss_report,
         ),
         Study(
             "sampling_ablation",
