@@ -101,9 +101,9 @@ def run_task(task: EpisodeTask) -> tuple[dict[str, Any], dict[str, np.ndarray] |
 
 
 def _init_worker() -> None:
-    import torch
+    from drake_metaloco.controllers import set_torch_threads
 
-    torch.set_num_threads(1)
+    set_torch_threads(1)  # one thread per worker process: the threading rule
 
 
 def _run_task_in_worker(task: EpisodeTask) -> tuple[dict[str, Any], dict | None]:

@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 from typing import Any, get_args
 
-import torch
 from tqdm import tqdm
 
 from drake_metaloco import robot
+from drake_metaloco.controllers import set_torch_threads
 from drake_metaloco.controllers.meta_adapter import META_CONFIG_FILE, META_MODEL_FILE
 from drake_metaloco.controllers.mpc import load_expert, resolve_expert, shipped_experts
 from drake_metaloco.learning.adaptation import AdaptationConfig
@@ -353,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
-    torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
     try:
         config = ReptileConfig(
             outer_iterations=args.iterations,

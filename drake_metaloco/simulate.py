@@ -18,7 +18,13 @@ from pathlib import Path
 
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from drake_metaloco.controllers import DEFAULT_CONTROLLER, ControllerError, make_controller
+from drake_metaloco.controllers import (
+    DEFAULT_CONTROLLER,
+    DEFAULT_TORCH_THREADS,
+    ControllerError,
+    make_controller,
+    set_torch_threads,
+)
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner, episode_metrics
 from drake_metaloco.scenario import (
@@ -167,6 +173,13 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="simulate the whole duration even after a fall (default: end at the fall)",
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=DEFAULT_TORCH_THREADS,
+        help=f"torch threads of the controller (default {DEFAULT_TORCH_THREADS}: robust when "
+        "anything else runs on the machine)",
+    )
     parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
     return parser
 
@@ -178,6 +191,7 @@ def main(argv: list[str] | None = None) -> int:
             for name, description in scenario_descriptions(args.scenario_file).items():
                 print(f"{name:22s} {description}")
             return 0
+        set_torch_threads(args.threads)
         scenario = load_scenario(
             args.scenario, filename=args.scenario_file, text=args.scenario_text
         )

@@ -31,6 +31,7 @@ import torch
 from tqdm import tqdm
 
 from drake_metaloco import robot
+from drake_metaloco.controllers import set_torch_threads
 from drake_metaloco.controllers.mpc import (
     EXPERT_CONFIG_FILE,
     EXPERT_MODEL_FILE,
@@ -547,7 +548,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
     try:
         if args.resume and (args.out / CONFIG_FILE).is_file():
             config = TrainingConfig.from_dict(json.loads((args.out / CONFIG_FILE).read_text()))

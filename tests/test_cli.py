@@ -184,3 +184,20 @@ def test_two_runs_with_one_seed_give_the_same_metrics(tmp_path):
 
     assert metrics(5) == metrics(5)
     assert metrics(5) != metrics(6)
+
+
+@pytest.mark.parametrize("threads", [None, 2])
+def test_simulate_applies_the_threading_rule(threads, tmp_path):
+    import torch
+
+    from drake_metaloco import simulate
+    from drake_metaloco.controllers import DEFAULT_TORCH_THREADS
+
+    torch.set_num_threads(3)
+    flags = [] if threads is None else ["--threads", str(threads)]
+    argv = ["--controller", "stand", "--duration", "0.04", "--no-replay", *flags]
+    try:
+        assert simulate.main(argv) == 0
+        assert torch.get_num_threads() == (threads or DEFAULT_TORCH_THREADS)
+    finally:
+        torch.set_num_threads(1)

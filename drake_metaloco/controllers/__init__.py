@@ -13,6 +13,23 @@ LEARNED_PREFIXES = ("expert:", "meta:")
 DEFAULT_CONTROLLER = "expert:default"
 
 
+# The threading rule: one torch intra-op thread per controller unless a command's
+# --threads says otherwise. Two threads on two cores collapse as soon as anything else
+# runs (MPC step 15 -> 47 ms beside one busy process); one thread costs ~1.3x when idle.
+DEFAULT_TORCH_THREADS = 1
+
+
+def set_torch_threads(threads: int | None = None) -> int:
+    """Applies the threading rule (`threads`, default `DEFAULT_TORCH_THREADS`)."""
+    import torch
+
+    threads = DEFAULT_TORCH_THREADS if threads is None else int(threads)
+    if threads < 1:
+        raise ControllerError(f"--threads must be at least 1, got {threads}")
+    torch.set_num_threads(threads)
+    return threads
+
+
 class ControllerError(ValueError):
     """An unknown controller or one whose files cannot be loaded."""
 
