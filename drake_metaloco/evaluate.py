@@ -1278,6 +1278,8 @@ def evaluate(
     episodes = study.default_episodes if episodes is None else episodes
     if episodes < 1 or workers < 1:
         raise EvaluationError("need --episodes >= 1 and --workers >= 1")
+    if not 0 <= seed <= 1_000_000:  # the study's seeds are seed * 1000 + 10 000 + episode
+        raise EvaluationError(f"--seed must be in [0, 1000000], got {seed}")
     _check_executor(executor)
     if duration_s is not None and not duration_s > 0:
         raise EvaluationError(f"--duration must be positive, got {duration_s}")

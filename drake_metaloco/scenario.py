@@ -127,6 +127,8 @@ def load_scenario(
     `text`, YAML for a Scenario, then overrides its fields. Raises ScenarioError with
     the valid choices for an unknown name, malformed YAML or impossible values.
     """
+    if text is not None and not text.strip():
+        raise ScenarioError("--scenario-text is empty; give YAML, e.g. '{duration_s: 2.0}'")
     path = Path(filename) if filename is not None else default_scenarios_file()
     names = scenario_names(path)
     if name not in names:
@@ -135,7 +137,7 @@ def load_scenario(
         scenario = yaml_load_typed(
             schema=Scenario, filename=str(path), child_name=name, defaults=Scenario()
         )
-        if text:
+        if text is not None:
             scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
     except Exception as error:
         source = "--scenario-text" if text else str(path)
@@ -174,21 +176,64 @@ def _one_line(error: BaseException) -> str:
     return " ".join(str(error).split())
 
 
+# Ranges of what a scenario may ask for. A push of more than 100 N (4.4 times the robot's
+# 22.8 N weight; the paper's pushes are 10 N) or a step beyond 10 ms is not an experiment
+# with this robot but a way to make the physics diverge.
+MAX_DURATION_S = 3600.0
+MAX_TIME_STEP_S = 0.01
+MAX_FRICTION = 10.0
+MAX_PUSH_FORCE_N = 100.0
+MAX_COMMAND_MPS = 2.0
+MAX_SEED = 2**31 - 1  # seeds are kept exactly in a float parameter and a torch seed
+
+
+def check_seed(seed: int) -> int:
+    """Raises ScenarioError unless 0 <= seed <= MAX_SEED."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ScenarioError(f"seed must be an integer in [0, {MAX_SEED}], got {seed!r}")
+    return seed
+
+
+def _check_number(
+    value: float, name: str, low: float, high: float, *, infinite_high: bool = False
+) -> None:
+    """Raises ScenarioError unless low <= value <= high (value may be +inf if allowed)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(f"{name} must be a number, got {value!r}")
+    if math.isinf(value) and value > 0 and infinite_high:
+        return
+    if not math.isfinite(value) or not low <= value <= high:
+        upper = "inf" if infinite_high else f"{high:g}"
+        raise ScenarioError(f"{name} must be finite and in [{low:g}, {upper}], got {value}")
+
+
 def validate_scenario(scenario: Scenario) -> None:
-    """Raises ScenarioError naming the first impossible value."""
+    """Raises ScenarioError naming the first impossible value and its valid range."""
     if not scenario.duration_s > 0:
         raise ScenarioError(f"duration_s must be positive, got {scenario.duration_s}")
+    _check_number(scenario.duration_s, "duration_s", 0.0, MAX_DURATION_S)
     if not scenario.plant_config.time_step > 0:
         raise ScenarioError("plant_config.time_step must be positive (the plant is discrete)")
+    _check_number(scenario.plant_config.time_step, "plant_config.time_step", 0.0, MAX_TIME_STEP_S)
     friction = scenario.friction
     _check_schedule(friction.times_s, friction.values, "friction")
-    if min(friction.values) < 0:
-        raise ScenarioError(f"friction must be non-negative, got {friction.values}")
+    for value in friction.values:
+        if value < 0:
+            raise ScenarioError(f"friction must be non-negative, got {friction.values}")
+        _check_number(value, "friction values", 0.0, MAX_FRICTION)
     for push in scenario.pushes:
         if len(push.force_N) != 3:
             raise ScenarioError(f"push force_N must have 3 components, got {push.force_N}")
         if push.duration_s <= 0:
             raise ScenarioError(f"push duration_s must be positive, got {push.duration_s}")
+        _check_number(push.start_s, "push start_s", 0.0, MAX_DURATION_S)
+        _check_number(push.duration_s, "push duration_s", 0.0, MAX_DURATION_S, infinite_high=True)
+        for component in push.force_N:
+            _check_number(component, "push force_N", -MAX_PUSH_FORCE_N, MAX_PUSH_FORCE_N)
+        if math.hypot(*push.force_N) > MAX_PUSH_FORCE_N:
+            raise ScenarioError(
+                f"push force_N {push.force_N} is over {MAX_PUSH_FORCE_N:g} N in magnitude"
+            )
     for fault in scenario.motor_faults:
         if fault.joint not in robot.JOINT_NAMES:
             raise ScenarioError(
@@ -196,25 +241,30 @@ def validate_scenario(scenario: Scenario) -> None:
             )
         kind = robot.joint_type(fault.joint)
         lower, upper = robot.POSITION_LOWER_LIMITS[kind], robot.POSITION_UPPER_LIMITS[kind]
-        if fault.angle_rad is not None and not lower <= fault.angle_rad <= upper:
-            raise ScenarioError(
-                f"blocked angle {fault.angle_rad} of {fault.joint} is outside [{lower}, {upper}]"
-            )
-        if fault.end_s <= fault.start_s:
+        if fault.angle_rad is not None:
+            _check_number(fault.angle_rad, f"blocked angle of {fault.joint}", lower, upper)
+        _check_number(fault.start_s, f"motor fault of {fault.joint}: start_s", 0.0, MAX_DURATION_S)
+        if not fault.end_s > fault.start_s:
             raise ScenarioError(f"motor fault of {fault.joint}: end_s must be after start_s")
     for amputation in scenario.amputations:
         if amputation.leg not in robot.LEG_NAMES:
             raise ScenarioError(
                 f"unknown leg {amputation.leg!r}; valid legs: {', '.join(robot.LEG_NAMES)}"
             )
+        _check_number(amputation.start_s, "amputation start_s", 0.0, MAX_DURATION_S)
     command = scenario.command
     _check_schedule(command.times_s, command.values, "command")
-    if command.random_interval_s < 0 or command.random_low > command.random_high:
+    for value in (*command.values, command.random_low, command.random_high):
+        _check_number(value, "command velocity", -MAX_COMMAND_MPS, MAX_COMMAND_MPS)
+    _check_number(command.random_interval_s, "command random_interval_s", 0.0, MAX_DURATION_S)
+    if command.random_low > command.random_high:
         raise ScenarioError("command: need random_interval_s >= 0 and random_low <= random_high")
 
 
 def _check_schedule(times_s: list[float], values: list[float], what: str) -> None:
     if not times_s or len(times_s) != len(values):
         raise ScenarioError(f"{what}: times_s and values must be non-empty and equally long")
+    for time_s in times_s:
+        _check_number(time_s, f"{what} times_s", 0.0, MAX_DURATION_S)
     if any(later < earlier for earlier, later in zip(times_s, times_s[1:], strict=False)):
         raise ScenarioError(f"{what}: times_s must be non-decreasing, got {times_s}")

@@ -30,6 +30,7 @@ from drake_metaloco.episode import EpisodeRunner, episode_metrics
 from drake_metaloco.scenario import (
     Scenario,
     ScenarioError,
+    check_seed,
     load_scenario,
     scenario_descriptions,
 )
@@ -192,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name:22s} {description}")
             return 0
         set_torch_threads(args.threads)
+        check_seed(args.seed)
         scenario = load_scenario(
             args.scenario, filename=args.scenario_file, text=args.scenario_text
         )

@@ -1,0 +1,70 @@
+"""Every number that comes in is finite and in range: exit 2, one line naming the field."""
+
+import subprocess
+import sys
+
+import pytest
+
+CASES = [
+    ("friction: {times_s: [0.0], values: [.nan]}", "friction values"),
+    ("friction: {times_s: [0.0], values: [.inf]}", "friction values"),
+    ("pushes: [{start_s: 0.0, duration_s: 0.2, force_N: [0.0, .nan, 0.0]}]", "push force_N"),
+    ("pushes: [{start_s: 0.0, duration_s: 0.2, force_N: [0.0, 1.0e9, 0.0]}]", "push force_N"),
+    ("amputations: [{leg: front_left, start_s: .nan}]", "amputation start_s"),
+    ("command: {times_s: [0.0], values: [.inf]}", "command velocity"),
+    ("duration_s: .inf", "duration_s"),
+    ("motor_faults: [{joint: front_left_knee, angle_rad: .nan}]", "blocked angle"),
+]
+
+
+@pytest.mark.parametrize("text,field", CASES)
+def test_non_finite_or_absurd_scenario_numbers_are_refused(text, field, tmp_path):
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "drake_metaloco.simulate",
+            "--controller",
+            "stand",
+            "--scenario-text",
+            text,
+            "--output",
+            str(tmp_path / "replay.html"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2, result.stderr
+    assert field in result.stderr
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "flags,message",
+    [
+        (["--scenario-text", ""], "--scenario-text is empty"),
+        (["--seed", "9007199254740992"], "seed must be an integer"),
+        (["--seed", "-1", "--scenario", "random_velocity"], "seed must be an integer"),
+    ],
+)
+def test_empty_text_and_out_of_range_seeds_are_refused(flags, message):
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "drake_metaloco.simulate",
+            "--controller",
+            "stand",
+            "--no-replay",
+            *flags,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
