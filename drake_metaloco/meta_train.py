@@ -20,12 +20,19 @@ import time
 from pathlib import Path
 from typing import Any, get_args
 
+import torch
 from tqdm import tqdm
 
 from drake_metaloco import robot
 from drake_metaloco.controllers import set_torch_threads
 from drake_metaloco.controllers.meta_adapter import META_CONFIG_FILE, META_MODEL_FILE
-from drake_metaloco.controllers.mpc import load_expert, resolve_expert, shipped_experts
+from drake_metaloco.controllers.mpc import (
+    EXPERT_CONFIG_FILE,
+    EXPERT_MODEL_FILE,
+    load_expert,
+    resolve_expert,
+    shipped_experts,
+)
 from drake_metaloco.learning.adaptation import AdaptationConfig
 from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.dataset import TransitionDataset
@@ -196,7 +203,7 @@ def run_meta_training(
         + f" --out {out}",
         "git_commit": commit,
         "wall_time_s": round(wall_time, 1),
-        "experts": {name: str(path) for name, path in zip(experts, directories, strict=True)},
+        "experts": {name: _portable(path) for name, path in zip(experts, directories, strict=True)},
         "transitions": {condition.name: len(condition.dataset) for condition in conditions},
         "reptile": dataclasses.asdict(config),
         "evaluation": {
@@ -224,6 +231,75 @@ def run_meta_training(
             writer.writeheader()
             writer.writerows(log_rows)
     return provenance
+
+
+def run_pooled_training(
+    experts: list[str],
+    out: Path,
+    *,
+    epochs: int,
+    seed: int = 0,
+    mirror: bool = False,
+    planner_options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """One forward model, no latents, trained on every expert's data pooled: an expert of
+    all conditions, the baseline that tells how much of the meta row is data. Written as
+    an expert (`model.pt`, `expert.json`), usable as `--controller expert:DIR`."""
+    from drake_metaloco.learning.forward_model import fit_forward_model
+    from drake_metaloco.observation import OBSERVATION_SIZE
+
+    if len(set(experts)) != len(experts) or not experts:
+        raise MetaTrainingError(f"need distinct experts, got {experts}")
+    if epochs < 1:
+        raise MetaTrainingError(f"--pooled-epochs must be at least 1, got {epochs}")
+    datasets, directories = load_expert_datasets(experts)
+    conditions = expert_conditions(experts, datasets, directories, mirror)
+    _, mpc_config = load_expert(directories[0])
+    if planner_options:
+        mpc_config = _with_planner_options(mpc_config, planner_options)
+    pooled = TransitionDataset(OBSERVATION_SIZE, robot.NUM_JOINTS)
+    for condition in conditions:
+        for index in range(condition.dataset.num_episodes):
+            pooled.add_episode(*condition.dataset.episode(index))
+    out.mkdir(parents=True, exist_ok=True)
+    commit = git_commit()
+    start = time.perf_counter()
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        model = ForwardModel(
+            ForwardModelConfig(state_dim=OBSERVATION_SIZE, action_dim=robot.NUM_JOINTS)
+        )
+    model.set_normalization(pooled)
+    losses = fit_forward_model(
+        model, pooled, epochs=epochs, generator=torch.Generator().manual_seed(seed)
+    )
+    wall_time = time.perf_counter() - start
+    provenance = {
+        "command": "python -m drake_metaloco.meta_train --pooled --experts "
+        + " ".join(experts)
+        + f" --pooled-epochs {epochs} --seed {seed}"
+        + (" --mirror" if mirror else "")
+        + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
+        + f" --out {out}",
+        "git_commit": commit,
+        "wall_time_s": round(wall_time, 1),
+        "experts": {name: _portable(path) for name, path in zip(experts, directories, strict=True)},
+        "transitions": {condition.name: len(condition.dataset) for condition in conditions},
+        "train_loss": losses["train_loss"],
+        "heldout_loss": losses["heldout_loss"],
+    }
+    model.save(out / EXPERT_MODEL_FILE, metadata={"pooled_from": list(experts)})
+    expert = {"mpc": mpc_config.to_dict(), "training": provenance}
+    (out / EXPERT_CONFIG_FILE).write_text(json.dumps(expert, indent=2) + "\n")
+    return provenance
+
+
+def _portable(path: Path) -> str:
+    """A path relative to the working directory where it lies below it (no machine paths)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> MpcConfig:
@@ -336,6 +412,13 @@ def main(argv: list[str] | None = None) -> int:
         help="add every expert's data mirrored left for right: to its own condition when "
         "its scenario is symmetric, else as a condition NAME_mirrored",
     )
+    parser.add_argument(
+        "--pooled",
+        action="store_true",
+        help="instead of meta-training: one model with no latents on all the experts' data "
+        "pooled, written as an expert (the baseline of how much of the meta row is data)",
+    )
+    parser.add_argument("--pooled-epochs", type=int, default=60)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--planner-options",
@@ -354,6 +437,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
     set_torch_threads(args.threads)
+    if args.pooled:
+        try:
+            provenance = run_pooled_training(
+                args.experts,
+                args.out,
+                epochs=args.pooled_epochs,
+                seed=args.seed,
+                mirror=args.mirror,
+                planner_options=args.planner_options,
+            )
+        except (MetaTrainingError, ValueError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        print(
+            f"pooled model of {', '.join(args.experts)} in {provenance['wall_time_s']:.0f} s "
+            f"(held-out loss {provenance['heldout_loss']:.4f}); wrote {args.out}"
+        )
+        return 0
     try:
         config = ReptileConfig(
             outer_iterations=args.iterations,

@@ -220,3 +220,29 @@ def test_meta_mpc_plans_in_the_box_of_the_chosen_condition(tiny_three_leg_meta_m
         lower, upper = limits[chosen[step - 1]]
         assert np.all(log.actions[step] >= lower - 1e-6), step
         assert np.all(log.actions[step] <= upper + 1e-6), step
+
+
+def test_adaptation_can_be_switched_off_from_the_controller_spec(tiny_meta_model):
+    controller = make_controller(f"meta:{tiny_meta_model}?inner_steps=0&choose_condition=false")
+    assert controller.adapter.config.inner_steps == 0
+    assert controller.adapter.config.choose_condition is False
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("slippery"), controller))
+    log = runner.run(duration_s=0.2, seed=1)
+    assert log.extras["most_likely_condition_share"]  # likelihoods are still reported
+    for bad, message in (("bogus=1", "bogus"), ("inner_steps=many", "needs a int")):
+        with pytest.raises(ControllerError, match=message):
+            make_controller(f"meta:{tiny_meta_model}?{bad}")
+
+
+def test_pooled_training_writes_an_expert_of_all_conditions(tiny_experts, tmp_path):
+    out = tmp_path / "pooled"
+    argv = ["--pooled", "--experts", str(tiny_experts / "default"), str(tiny_experts / "slippery")]
+    assert main([*argv, "--pooled-epochs", "2", "--out", str(out)]) == 0
+    expert = json.loads((out / "expert.json").read_text())
+    assert len(expert["training"]["transitions"]) == 2
+    assert "--pooled" in expert["training"]["command"]
+    controller = make_controller(f"expert:{out}")
+    assert controller.model.config.latent_dim == 0
+    EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller)).run(
+        duration_s=0.1
+    )

@@ -35,7 +35,9 @@ class ControllerError(ValueError):
 
 
 def controller_choices() -> str:
-    return ", ".join([*SIMPLE_CONTROLLERS, *(f"{prefix}NAME|PATH" for prefix in LEARNED_PREFIXES)])
+    return ", ".join(
+        [*SIMPLE_CONTROLLERS, "expert:NAME|PATH", "meta:NAME|PATH[?ADAPTER_OPTION=VALUE&...]"]
+    )
 
 
 def make_controller(spec: str, *, device: str = "cpu") -> System:
@@ -73,7 +75,9 @@ def _make_expert(name_or_path: str, *, device: str) -> System:
     )
 
 
-def _make_meta(name_or_path: str, *, device: str) -> System:
+def _make_meta(spec: str, *, device: str) -> System:
+    """`NAME|PATH`, optionally `?option=value&...` over the adapter's settings, e.g.
+    `meta:four_conditions?inner_steps=0&choose_condition=false` (adaptation off)."""
     from drake_metaloco.controllers.meta_adapter import (
         META_MODEL_FILE,
         load_meta_controller,
@@ -81,14 +85,49 @@ def _make_meta(name_or_path: str, *, device: str) -> System:
         shipped_meta_models,
     )
 
+    name_or_path, _, query = spec.partition("?")
+    overrides = _adapter_overrides(query)
     return _load_learned(
         name_or_path,
         "meta-trained model",
         META_MODEL_FILE,
         resolve_meta_model,
         shipped_meta_models,
-        lambda directory: load_meta_controller(directory, device=device),
+        lambda directory: load_meta_controller(
+            directory, device=device, adaptation_overrides=overrides
+        ),
     )
+
+
+def _adapter_overrides(query: str) -> dict:
+    import dataclasses
+    import json
+
+    from drake_metaloco.learning.adaptation import AdaptationConfig
+
+    valid = [field.name for field in dataclasses.fields(AdaptationConfig)]
+    overrides = {}
+    for item in filter(None, query.split("&")):
+        key, equals, text = item.partition("=")
+        if key not in valid or not equals:
+            raise ControllerError(
+                f"bad meta controller option {item!r}; options are KEY=VALUE with KEY one of "
+                f"{', '.join(valid)}"
+            )
+        try:
+            value = json.loads(text)
+        except ValueError:
+            value = text
+        default = getattr(AdaptationConfig(), key)
+        expected = type(default) if default is not None else float
+        if expected is float and type(value) is int:
+            value = float(value)
+        if type(value) is not expected:
+            raise ControllerError(
+                f"meta controller option {key} needs a {expected.__name__}, got {text!r}"
+            )
+        overrides[key] = value
+    return overrides
 
 
 def _load_learned(name_or_path, what, marker_file, resolve, shipped, build) -> System:

@@ -244,7 +244,11 @@ def shipped_meta_models() -> list[str]:
     return shipped_learned("meta", META_MODEL_FILE)
 
 
-def load_meta_controller(directory: Path, *, device: str = "cpu") -> MetaController:
+def load_meta_controller(
+    directory: Path, *, device: str = "cpu", adaptation_overrides: dict | None = None
+) -> MetaController:
+    """The meta controller a directory holds; `adaptation_overrides` (AdaptationConfig
+    fields) replace the shipped adapter settings, e.g. {"inner_steps": 0}."""
     meta_model = MetaModel.load(directory / META_MODEL_FILE, device=device)
     mpc_config, adaptation = MpcConfig(), AdaptationConfig()
     centers = None
@@ -259,6 +263,11 @@ def load_meta_controller(directory: Path, *, device: str = "cpu") -> MetaControl
                 centers = [_center(by_condition[name], name) for name in meta_model.condition_names]
         except (ValueError, KeyError, TypeError) as error:
             raise ValueError(f"{config_path}: {error}") from None
+    if adaptation_overrides:
+        try:
+            adaptation = dataclasses.replace(adaptation, **adaptation_overrides)
+        except (ValueError, TypeError) as error:
+            raise ValueError(f"adapter options {adaptation_overrides}: {error}") from None
     return MetaController(
         meta_model, mpc_config, adaptation, condition_centers=centers, device=device
     )

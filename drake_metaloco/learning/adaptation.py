@@ -62,6 +62,9 @@ class AdaptationConfig:
     adapt_latent: bool = True
     temperature: float = 1.0
     default_condition: int = 0
+    #: False: always plan with ``default_condition`` (its latent, its normalisation); with
+    #: ``inner_steps`` 0 too, online adaptation is off: θ* as meta-trained.
+    choose_condition: bool = True
 
     def __post_init__(self) -> None:
         if self.window < 1 or self.inner_steps < 0:
@@ -215,7 +218,11 @@ class MetaAdapter:
             )
         losses = self._condition_losses(inputs, targets)
         likelihoods = self.likelihoods(losses)
-        index = int(torch.argmax(likelihoods))
+        index = (
+            int(torch.argmax(likelihoods))
+            if self.config.choose_condition
+            else self.config.default_condition
+        )
         weights, latent, adapted_loss = self._inner_loop(inputs, targets, index)
         return AdaptationResult(
             condition_index=index,
