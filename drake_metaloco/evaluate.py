@@ -648,6 +648,59 @@ def _grouped_bar_plot(summary, labels, columns, path: Path, title: str) -> None:
     plt.close(figure)
 
 
+MIRROR_ROWS = (
+    ("default expert", DEFAULT_EXPERT),
+    ("meta-trained", "meta:four_conditions"),
+    ("meta-trained with mirrored data", "meta:four_conditions_mirrored"),
+)
+MIRROR_COLUMNS = (
+    ("+3.5 N (to the left, as trained)", ""),
+    (
+        "−3.5 N (mirror image)",
+        "{pushes: [{start_s: 0.0, duration_s: .inf, force_N: [0.0, -3.5, 0.0]}]}",
+    ),
+)
+
+
+def _mirror_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(label, column, controller, "lateral_force", s, scenario_text=text)
+        for label, controller in MIRROR_ROWS
+        for column, text in MIRROR_COLUMNS
+        for s in _seeds(seed, episodes)
+    ]
+
+
+def _mirror_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    columns = [column for column, _ in MIRROR_COLUMNS]
+    lines = ["| controller | " + " | ".join(columns) + " |", "|---|---|---|"]
+    summary: dict[str, Any] = {}
+    for label, _ in MIRROR_ROWS:
+        cells = []
+        for column in columns:
+            cell = groups.get((label, column))
+            if cell:
+                summary.setdefault(label, {})[column] = cell_summary(cell)
+                cells.append(format_cell(summary[label][column]))
+            else:
+                cells.append("–")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines.append(
+        "\nThe mirrored meta-model is meta-trained on the same experts' data and its mirror "
+        "image (`meta_train --mirror`): the lateral force to the right and the blocked "
+        "front-left hip become conditions of their own."
+    )
+    _grouped_bar_plot(
+        summary,
+        [label for label, _ in MIRROR_ROWS],
+        columns,
+        out / "lateral_force_both_sides.png",
+        "constant 3.5 N lateral force",
+    )
+    return "\n".join(lines), summary
+
+
 def _ablation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
     rows = (("constrained", DEFAULT_EXPERT), ("unconstrained", "expert:default_unconstrained"))
     return _one_scenario_tasks(rows, "default", episodes, seed)
@@ -1194,6 +1247,14 @@ STUDIES: dict[str, Study] = {
             10,
             _leg_loss_tasks,
             _leg_loss_report,
+        ),
+        Study(
+            "mirror_lateral_force",
+            "the lateral force to the left (+3.5 N, trained) and to the right (−3.5 N): "
+            "meta-trained with and without mirrored data",
+            10,
+            _mirror_tasks,
+            _mirror_report,
         ),
         Study(
             "sampling_ablation",
