@@ -487,6 +487,9 @@ def train(
         if trainer.next_episode % 5 == 0 or trainer.next_episode == trainer.total_episodes:
             trainer.plot_learning_curve()
     bar.close()
+    if resume and trainer.next_episode >= trainer.total_episodes:
+        # A run resumed with fewer or as many episodes as it has: record that as its end.
+        trainer.save_checkpoint()
     trainer.plot_learning_curve()
     return trainer
 
