@@ -20,6 +20,9 @@ from drake_metaloco.diagram import ScenarioDiagram
 from drake_metaloco.observation import FORWARD_VELOCITY, PITCH, ROLL
 
 FALL_ANGLE_RAD = math.pi / 4
+# Beyond this base speed the state is not a robot's any more but a numerical blow-up:
+# 100 times the commanded 0.5 m/s, and more than a fall from 100 m reaches.
+DIVERGENCE_SPEED_MPS = 50.0
 
 
 @dataclasses.dataclass
@@ -38,6 +41,13 @@ class EpisodeLog:
     fell_at_s: float | None
     wall_time_s: float
     extras: dict = dataclasses.field(default_factory=dict)  # controller-specific time series
+    #: When the physics diverged (a non-finite state, a solver failure or a base faster
+    #: than DIVERGENCE_SPEED_MPS); the log ends at the last sound state before it.
+    diverged_at_s: float | None = None
+
+    @property
+    def diverged(self) -> bool:
+        return self.diverged_at_s is not None
 
     @property
     def fell(self) -> bool:
@@ -62,6 +72,9 @@ class EpisodeRunner:
         base = systems.plant.GetBodyByName("base")
         self._base_position = slice(
             base.floating_positions_start() + 4, base.floating_positions_start() + 7
+        )
+        self._base_velocity = slice(
+            base.floating_velocities_start_in_v() + 3, base.floating_velocities_start_in_v() + 6
         )
 
     @property
@@ -107,6 +120,13 @@ class EpisodeRunner:
 
         times, observations, actions, commands, positions = [], [], [], [], []
 
+        def is_sound() -> bool:
+            state = systems.plant.GetPositionsAndVelocities(plant_context)
+            base_velocity = systems.plant.GetVelocities(plant_context)[self._base_velocity]
+            return bool(np.all(np.isfinite(state))) and (
+                np.linalg.norm(base_velocity) <= DIVERGENCE_SPEED_MPS
+            )
+
         def log_boundary() -> bool:
             observation = observation_port.Eval(observation_context).copy()
             times.append(context.get_time())
@@ -114,9 +134,14 @@ class EpisodeRunner:
             positions.append(systems.plant.GetPositions(plant_context)[self._base_position].copy())
             return has_fallen(observation)
 
-        fell_at_s = None
+        fell_at_s = diverged_at_s = None
         start = time.perf_counter()
         for step in range(num_steps + 1):
+            if step > 0 and not is_sound():
+                diverged_at_s = context.get_time()
+                commands.pop()  # the last transition ends in an unsound state: drop it
+                actions.pop()
+                break
             systems.ApplyContextPerturbations(context)
             if step_callback is not None:
                 step_callback(step, context)
@@ -127,7 +152,12 @@ class EpisodeRunner:
             if step == num_steps:
                 break
             commands.append(command_port.Eval(command_context)[0])
-            self._simulator.AdvanceTo((step + 1) * CONTROL_PERIOD_S)
+            try:
+                self._simulator.AdvanceTo((step + 1) * CONTROL_PERIOD_S)
+            except RuntimeError:  # e.g. the contact solver's "Hessian ... is NaN"
+                diverged_at_s = context.get_time()
+                commands.pop()
+                break
             # The action chosen at the previous boundary, held until this one.
             actions.append(action_port.Eval(controller_context).copy())
         wall_time_s = time.perf_counter() - start
@@ -146,6 +176,7 @@ class EpisodeRunner:
             fell_at_s=fell_at_s,
             wall_time_s=wall_time_s,
             extras=extras,
+            diverged_at_s=diverged_at_s,
         )
 
 
@@ -172,6 +203,8 @@ def episode_metrics(log: EpisodeLog) -> dict:
         "wall_time_s": log.wall_time_s,
         "realtime_factor": log.duration_s / max(log.wall_time_s, 1e-9),
     }
+    if log.diverged:  # only then, so that study tables keep their columns
+        metrics |= {"diverged": True, "diverged_at_s": log.diverged_at_s}
     metrics |= {key: value for key, value in log.extras.items() if np.isscalar(value)}
     if len(log.commands) and np.ptp(log.commands) > 0:
         error = forward_velocity[1:] - log.commands

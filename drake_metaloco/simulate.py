@@ -35,6 +35,7 @@ from drake_metaloco.scenario import (
     scenario_descriptions,
 )
 
+DIVERGED_EXIT_CODE = 3  # the physics blew up; 2 is bad input
 _meshcat: Meshcat | None = None
 
 
@@ -90,7 +91,7 @@ def run(
         record=replay_path is not None,
     )
     metrics = {"scenario": scenario_name, "controller": controller, "seed": seed}
-    metrics |= episode_metrics(log)
+    metrics |= {"diverged": False} | episode_metrics(log)
     if "condition_likelihoods" in log.extras:
         metrics["condition_names"] = log.extras["condition_names"]
         metrics["most_likely_condition_share"] = log.extras["most_likely_condition_share"]
@@ -219,6 +220,13 @@ def main(argv: list[str] | None = None) -> int:
     print(_summary(metrics))
     if args.metrics_json is not None:
         _write_atomically(args.metrics_json, json.dumps(_json_safe(metrics), indent=2) + "\n")
+    if metrics["diverged"]:
+        print(
+            f"error: the simulation diverged at {metrics['diverged_at_s']:.2f} s; the metrics "
+            "stop at the last sound state",
+            file=sys.stderr,
+        )
+        return DIVERGED_EXIT_CODE
     return 0
 
 

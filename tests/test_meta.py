@@ -243,6 +243,4 @@ def test_pooled_training_writes_an_expert_of_all_conditions(tiny_experts, tmp_pa
     assert "--pooled" in expert["training"]["command"]
     controller = make_controller(f"expert:{out}")
     assert controller.model.config.latent_dim == 0
-    EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller)).run(
-        duration_s=0.1
-    )
+    EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller)).run(duration_s=0.1)

@@ -137,3 +137,29 @@ def test_a_reused_diagram_resets_every_perturbation(build):
     first = runner.run(duration_s=0.5, seed=2)
     second = runner.run(duration_s=0.5, seed=2)
     assert np.array_equal(first.observations, second.observations)
+
+
+def test_diverging_physics_ends_the_episode_at_the_last_sound_state():
+    import numpy as np
+
+    from drake_metaloco.controllers.base import JointTargetController
+    from drake_metaloco.diagram import MakeScenarioDiagram
+    from drake_metaloco.episode import EpisodeRunner, episode_metrics
+    from drake_metaloco.scenario import load_scenario
+
+    class Exploding(JointTargetController):
+        """Sends NaN joint targets from 0.1 s on: the PD's torques, then the state, blow up."""
+
+        def NextAction(self, context, history, state):
+            targets = history[-1].copy()
+            if context.get_time() >= 0.1:
+                targets[:] = np.nan
+            return targets
+
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), Exploding()))
+    log = runner.run(duration_s=1.0, stop_on_fall=False)
+    assert log.diverged and 0.1 < log.diverged_at_s <= 0.2
+    assert np.all(np.isfinite(log.observations)) and np.all(np.isfinite(log.base_positions))
+    assert len(log.observations) == len(log.actions) + 1 == len(log.commands) + 1
+    metrics = episode_metrics(log)
+    assert metrics["diverged"] is True and np.isfinite(metrics["distance_m"])
