@@ -104,6 +104,21 @@ def run(
     return metrics
 
 
+def check_writable(path: Path, flag: str) -> None:
+    """Raises ScenarioError unless a file can be written at `path` (its folder is created)."""
+    try:
+        if path.is_dir():
+            raise OSError("it is a directory")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.probe."):
+            pass
+        if path.exists() and not os.access(path, os.W_OK):
+            raise OSError("it is not writable")
+    except OSError as error:
+        reason = error.strerror or str(error)
+        raise ScenarioError(f"cannot write {flag} {path}: {reason}") from None
+
+
 def _write_condition_series(path: Path, extras: dict) -> None:
     names = extras["condition_names"]
     lines = ["time_s," + ",".join(f"likelihood_{name}" for name in names) + ",most_likely"]
@@ -202,6 +217,10 @@ def main(argv: list[str] | None = None) -> int:
         replay = None
         if not args.no_replay:
             replay = args.output or default_replay_path(args.scenario, controller)
+        # Checked before the work, so a long run never ends in an unwritable path.
+        for flag, path in (("--output", replay), ("--metrics-json", args.metrics_json)):
+            if path is not None:
+                check_writable(Path(path), flag)
         metrics = run(
             scenario=scenario,
             scenario_name=args.scenario,

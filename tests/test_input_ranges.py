@@ -68,3 +68,31 @@ def test_empty_text_and_out_of_range_seeds_are_refused(flags, message):
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("target", ["file_as_parent", "directory"])
+def test_unwritable_outputs_are_refused_before_the_work(target, tmp_path):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file, not a folder")
+    output = blocker / "replay.html" if target == "file_as_parent" else tmp_path
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "drake_metaloco.simulate",
+            "--controller",
+            "stand",
+            "--duration",
+            "5",
+            "--output",
+            str(output),
+            "--metrics-json",
+            str(tmp_path / "metrics.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert "cannot write --output" in result.stderr and "Traceback" not in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["blocker"]  # nothing left behind
