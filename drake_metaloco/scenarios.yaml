@@ -44,7 +44,7 @@ amputation:
 
 amputation_rear_left:
   description: "Rear-left lower leg missing from the start: the centre of mass starts outside the three feet."
-  controller: "expert:amputation"
+  controller: "expert:amputation_rear_left"
   amputations:
     - {leg: rear_left, start_s: 0.0}
 

@@ -149,6 +149,7 @@ def test_every_scenario_controller_is_shipped():
 
     named = {name: load_scenario(name).controller for name in scenario_names()}
     assert named["amputation"] == "expert:amputation"  # the default expert falls on three legs
+    assert named["amputation_rear_left"] == "expert:amputation_rear_left"
     for controller in filter(None, named.values()):
         make_controller(controller)
 
