@@ -875,6 +875,14 @@ TABLE1_ROWS = (
     ("damaged_motor expert", "expert:damaged_motor"),
     ("meta-trained", META_FOUR),
 )
+# Attribution the paper lacks: how much of the meta row is online adaptation, how much data.
+META_FOUR_NO_ADAPTATION = f"{META_FOUR}?inner_steps=0&choose_condition=false"
+POOLED_FOUR = "expert:pooled_four"
+ATTRIBUTION_ROWS = (
+    ("meta-trained, adaptation off", META_FOUR_NO_ADAPTATION),
+    ("pooled expert (all four conditions' data, no latents)", POOLED_FOUR),
+)
+TABLE1_ROWS = TABLE1_ROWS + ATTRIBUTION_ROWS
 PAPER_TABLE1 = {
     "default expert": (
         "100 %, 3.2 ± 0.2",
@@ -896,7 +904,7 @@ PAPER_TABLE1 = {
         "100 %, 2.5 ± 0.1",
     ),
     "meta-trained": ("70 %, 3.0 ± 0.6", "80 %, 2.4 ± 0.7", "40 %, 2.0 ± 1.3", "100 %, 2.7 ± 0.1"),
-}
+} | {label: ("—",) * 4 for label, _ in ATTRIBUTION_ROWS}
 
 
 def _table1_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
@@ -955,10 +963,13 @@ def _table1_plot(summary: dict[str, Any], path: Path) -> None:
     plt.close(figure)
 
 
+SEQUENCE_ROWS = (("meta-trained", META_FOUR), ("default expert", DEFAULT_EXPERT), *ATTRIBUTION_ROWS)
+
+
 def _sequence_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
     return [
         EpisodeTask(label, "sequence", controller, "sequence", s, keep_series=True)
-        for label, controller in (("meta-trained", META_FOUR), ("default expert", DEFAULT_EXPERT))
+        for label, controller in SEQUENCE_ROWS
         for s in _seeds(seed, episodes)
     ]
 
@@ -966,6 +977,7 @@ def _sequence_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
 def _sequence_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
     groups = group_rows(rows)
     paper = {"meta-trained": "5.1 ± 1.5 m", "default expert": "2.6 ± 0.8 m"}
+    paper |= {label: "—" for label, _ in ATTRIBUTION_ROWS}
     lines = ["| model | success | distance in 20 s | paper |", "|---|---|---|---|"]
     summary: dict[str, Any] = {}
     for label in paper:
@@ -978,12 +990,15 @@ def _sequence_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[s
             f"| {label} | {s['success_rate'] * 100:.0f} % | {s['distance_mean_m']:.2f} ± "
             f"{s['distance_std_m']:.2f} m | {paper[label]} |"
         )
-    if len(summary) == 2:
+    if "meta-trained" in summary and "default expert" in summary:
         p = welch_p_value(
-            *([r["distance_m"] for r in groups[(label, "sequence")]] for label in paper)
+            *(
+                [r["distance_m"] for r in groups[(label, "sequence")]]
+                for label in ("meta-trained", "default expert")
+            )
         )
         summary["p_value_distance"] = p
-        lines.append(f"\nWelch t-test on distance: p = {p:.2g}.")
+        lines.append(f"\nWelch t-test on distance, meta-trained vs default expert: p = {p:.2g}.")
     _likelihood_plot(
         rows,
         "meta-trained",

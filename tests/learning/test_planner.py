@@ -97,6 +97,7 @@ def test_planners_push_the_velocity_coordinate_to_the_command(name, command):
         "random_shooting": {"num_sequences": 200},
         "cem": {"population": 50, "iterations": 4},
         "mppi": {"num_sequences": 200, "temperature": 0.1},
+        "icem": {"population": 40, "iterations": 3},
     }[name]
     planner = make_planner(
         name,
@@ -187,7 +188,11 @@ def spotmicro_problem(seed=0):
 @pytest.mark.parametrize("name", sorted(PLANNERS))
 def test_planned_actions_obey_the_limits_with_a_forward_model(name):
     model, sampler, state, history = spotmicro_problem()
-    sizes = {"random_shooting": {"num_sequences": 40}, "cem": {"population": 20}}
+    sizes = {
+        "random_shooting": {"num_sequences": 40},
+        "cem": {"population": 20},
+        "icem": {"population": 20},
+    }
     planner = make_planner(
         name, model=model, reward=WalkingReward(), sampler=sampler, horizon=4,
         **sizes.get(name, {"num_sequences": 40}),
