@@ -409,6 +409,8 @@ AMPUTATION_ROWS = (
     ("default expert", DEFAULT_EXPERT),
     ("from scratch, four-legged box", "expert:amputation_from_scratch"),
     ("default model in the stance box, untrained", "expert:amputation_stance_untrained"),
+    ("fine-tuned from default, four-legged box", "expert:amputation_finetuned_no_stance"),
+    ("stance, from scratch", "expert:amputation_stance_scratch"),
     ("stance + fine-tuned from default (amputation expert)", AMPUTATION_EXPERT),
     ("meta-trained, three legs", META_THREE_LEGS),
 )
