@@ -119,7 +119,10 @@ def _adapter_overrides(query: str) -> dict:
         except ValueError:
             value = text
         default = getattr(AdaptationConfig(), key)
-        expected = type(default) if default is not None else float
+        if default is None:  # an optional number: a rate (float) or a window (int)
+            expected = type(value) if type(value) in (int, float) else float
+        else:
+            expected = type(default)
         if expected is float and type(value) is int:
             value = float(value)
         if type(value) is not expected:

@@ -138,9 +138,11 @@ class MetaAdapterSystem(LeafSystem):
         window = window.appended(
             self._observation_port.Eval(context).copy(),
             self._action_port.Eval(context).copy(),
-            self._config.window,
+            self._adapter.memory,
         )
-        result = self._adapter.adapt(window.states, window.actions, window.next_states)
+        previous = context.get_abstract_state(self._result_index).get_value()
+        belief = previous.likelihoods if previous.transitions else None
+        result = self._adapter.adapt(window.states, window.actions, window.next_states, belief)
         elapsed_ms = (time.perf_counter() - start) * 1e3
         state.get_mutable_abstract_state(self._window_index).set_value(window)
         state.get_mutable_abstract_state(self._result_index).set_value(result)

@@ -62,6 +62,17 @@ class AdaptationConfig:
     adapt_latent: bool = True
     temperature: float = 1.0
     default_condition: int = 0
+    #: Transitions the conditions are scored on (None: ``window``). Longer than K, the
+    #: choice flickers less between conditions that fit a few steps alike, at the cost of
+    #: switching later after a change; the inner steps still use the last K.
+    score_window: int | None = None
+    #: None: each step's likelihoods from its window alone (the paper). A probability:
+    #: the conditions are filtered over time as a hidden Markov chain that switches with
+    #: this probability per step: the belief carries over, each window's likelihoods
+    #: update it, so a condition must explain several windows better before it is chosen
+    #: (steady on four legs) while a large, persistent error (a leg lost) still switches
+    #: within a few steps.
+    switch_probability: float | None = None
     #: False: always plan with ``default_condition`` (its latent, its normalisation); with
     #: ``inner_steps`` 0 too, online adaptation is off: θ* as meta-trained.
     choose_condition: bool = True
@@ -69,6 +80,10 @@ class AdaptationConfig:
     def __post_init__(self) -> None:
         if self.window < 1 or self.inner_steps < 0:
             raise ValueError(f"window must be positive and inner_steps >= 0 in {self}")
+        if self.switch_probability is not None and not 0.0 < self.switch_probability <= 1.0:
+            raise ValueError(f"switch_probability must be in (0, 1], got {self.switch_probability}")
+        if self.score_window is not None and self.score_window < 1:
+            raise ValueError(f"score_window must be positive (or None), got {self.score_window}")
         if self.learning_rate <= 0.0 or (
             self.latent_learning_rate is not None and self.latent_learning_rate <= 0.0
         ):
@@ -191,16 +206,36 @@ class MetaAdapter:
         scores = -torch.nan_to_num(losses, nan=math.inf) / self.config.temperature
         return torch.softmax(scores, dim=0)
 
+    def filtered(self, likelihoods: Tensor, belief: Tensor | None) -> Tensor:
+        """The belief after this step: the previous one spread by the switch probability,
+        times this window's likelihoods, normalised. Without a filter: the likelihoods."""
+        probability = self.config.switch_probability
+        if probability is None or belief is None:
+            return likelihoods
+        belief = belief.to(likelihoods.device)
+        predicted = (1.0 - probability) * belief + probability / belief.shape[0]
+        posterior = predicted * likelihoods
+        total = posterior.sum()
+        return posterior / total if bool(total > 0) else likelihoods
+
     def adapt(
-        self, states: ArrayLike, actions: ArrayLike, next_states: ArrayLike
+        self,
+        states: ArrayLike,
+        actions: ArrayLike,
+        next_states: ArrayLike,
+        belief: Tensor | None = None,
     ) -> AdaptationResult:
         """Pick the most likely condition and adapt (θ*, C_i*) to the last K transitions.
 
         Inputs are (T, state_dim), (T, action_dim), (T, state_dim); only the last
         ``window`` rows are used. With no rows, θ*, uniform likelihoods and the default
-        condition's latent come back.
+        condition's latent come back. ``belief``: the previous step's likelihoods, for the
+        filter of ``switch_probability``.
         """
-        inputs, targets = self._window(states, actions, next_states)
+        score_inputs, score_targets = self._window(
+            states, actions, next_states, self.config.score_window or self.config.window
+        )
+        inputs, targets = score_inputs[-self.config.window :], score_targets[-self.config.window :]
         rows = int(inputs.shape[0])
         if rows == 0:
             index = self.config.default_condition
@@ -216,8 +251,8 @@ class MetaAdapter:
                 transitions=0,
                 delta_normalization=self._delta_normalizations[index],
             )
-        losses = self._condition_losses(inputs, targets)
-        likelihoods = self.likelihoods(losses)
+        losses = self._condition_losses(score_inputs, score_targets)
+        likelihoods = self.filtered(self.likelihoods(losses), belief)
         index = (
             int(torch.argmax(likelihoods))
             if self.config.choose_condition
@@ -236,10 +271,19 @@ class MetaAdapter:
             delta_normalization=self._delta_normalizations[index],
         )
 
+    @property
+    def memory(self) -> int:
+        """How many past transitions a caller must keep: the longer of the two windows."""
+        return max(self.config.window, self.config.score_window or 0)
+
     def _window(
-        self, states: ArrayLike, actions: ArrayLike, next_states: ArrayLike
+        self,
+        states: ArrayLike,
+        actions: ArrayLike,
+        next_states: ArrayLike,
+        rows: int | None = None,
     ) -> tuple[Tensor, Tensor]:
-        """The last K rows, z-scored: network inputs (K, S + A) and targets (K, S)."""
+        """The last `rows` (default K) rows, z-scored: network inputs and targets."""
         config = self._model.config
         tensors = []
         for value, width, name in (
@@ -252,7 +296,7 @@ class MetaAdapter:
                 tensor = tensor.reshape(0, width)
             if tensor.dim() != 2 or tensor.shape[1] != width:
                 raise ValueError(f"{name} must have shape (T, {width}), got {tuple(tensor.shape)}")
-            tensors.append(tensor[-self.config.window :])
+            tensors.append(tensor[-(rows or self.config.window) :])
         states_t, actions_t, next_t = tensors
         if not states_t.shape[0] == actions_t.shape[0] == next_t.shape[0]:
             raise ValueError(
