@@ -327,3 +327,25 @@ def test_condition_outputs_fit_better_than_shared_ones_where_a_task_moves_little
             (predicted - next_states).square().mean() / (next_states - states).var()
         )
     assert errors[True] < 0.5 * errors[False], errors
+
+
+def test_the_switching_filter_keeps_a_condition_until_the_evidence_persists(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(switch_probability=0.05))
+    belief = torch.tensor([0.97, 0.01, 0.01, 0.01])
+    mild = torch.tensor([0.2, 0.4, 0.2, 0.2])  # one window mildly for condition 1
+    assert int(torch.argmax(adapter.filtered(mild, belief))) == 0
+    strong = torch.tensor([0.01, 0.97, 0.01, 0.01])  # a change: condition 1 explains it all
+    for step in range(1, 5):
+        belief = adapter.filtered(strong, belief)
+        if int(torch.argmax(belief)) == 1:
+            break
+    assert int(torch.argmax(belief)) == 1 and step <= 2
+    assert float(belief.sum()) == pytest.approx(1.0)
+    # Without the filter the likelihoods are the window's own, as in the paper.
+    assert torch.equal(MetaAdapter(meta_model).filtered(mild, belief), mild)
+    # Scored on a longer window than the inner steps use: the memory covers both.
+    longer = MetaAdapter(meta_model, AdaptationConfig(window=5, score_window=25))
+    assert longer.memory == 25
+    window = task_arrays(THETAS[2], 25, 77)
+    assert longer.adapt(*window).condition_index == 2
+    assert longer.adapt(*window).transitions == 5
