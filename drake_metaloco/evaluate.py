@@ -455,7 +455,7 @@ def _amputation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict
     for label, cell in _one_scenario_cells(rows, AMPUTATION_ROWS, "amputation"):
         up = mean_std(row["duration_s"] for row in cell)  # an episode ends at its fall
         summary[label] = cell_summary(cell) | {"time_up_mean_s": up[0], "time_up_std_s": up[1]}
-        paper = PAPER_THREE_LEGS if label == "default expert" else "—"
+        paper = PAPER_THREE_LEGS if label.endswith("(amputation expert)") else "—"
         lines.append(
             f"| {label} | {format_cell(summary[label])} | {up[0]:.1f} ± {up[1]:.1f} | {paper} |"
         )
