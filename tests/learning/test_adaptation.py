@@ -335,11 +335,11 @@ def test_the_switching_filter_keeps_a_condition_until_the_evidence_persists(meta
     mild = torch.tensor([0.2, 0.4, 0.2, 0.2])  # one window mildly for condition 1
     assert int(torch.argmax(adapter.filtered(mild, belief))) == 0
     strong = torch.tensor([0.01, 0.97, 0.01, 0.01])  # a change: condition 1 explains it all
-    for step in range(1, 5):
+    steps = 0
+    while int(torch.argmax(belief)) != 1 and steps < 5:
         belief = adapter.filtered(strong, belief)
-        if int(torch.argmax(belief)) == 1:
-            break
-    assert int(torch.argmax(belief)) == 1 and step <= 2
+        steps += 1
+    assert int(torch.argmax(belief)) == 1 and steps <= 2
     assert float(belief.sum()) == pytest.approx(1.0)
     # Without the filter the likelihoods are the window's own, as in the paper.
     assert torch.equal(MetaAdapter(meta_model).filtered(mild, belief), mild)
