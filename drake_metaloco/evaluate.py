@@ -884,7 +884,8 @@ ATTRIBUTION_ROWS = (
     ("meta-trained, adaptation off", META_FOUR_NO_ADAPTATION),
     ("pooled expert (all four conditions' data, no latents)", POOLED_FOUR),
 )
-TABLE1_ROWS = TABLE1_ROWS + ATTRIBUTION_ROWS
+MIRRORED_ROWS = (("meta-trained with mirrored data", "meta:four_conditions_mirrored"),)
+TABLE1_ROWS = TABLE1_ROWS + MIRRORED_ROWS + ATTRIBUTION_ROWS
 PAPER_TABLE1 = {
     "default expert": (
         "100 %, 3.2 ± 0.2",
@@ -906,7 +907,7 @@ PAPER_TABLE1 = {
         "100 %, 2.5 ± 0.1",
     ),
     "meta-trained": ("70 %, 3.0 ± 0.6", "80 %, 2.4 ± 0.7", "40 %, 2.0 ± 1.3", "100 %, 2.7 ± 0.1"),
-} | {label: ("—",) * 4 for label, _ in ATTRIBUTION_ROWS}
+} | {label: ("—",) * 4 for label, _ in (*MIRRORED_ROWS, *ATTRIBUTION_ROWS)}
 
 
 def _table1_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
