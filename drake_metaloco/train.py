@@ -48,6 +48,7 @@ from drake_metaloco.learning.forward_model import (
     ForwardModelConfig,
     fit_forward_model,
 )
+from drake_metaloco.learning.reward import WalkingReward
 from drake_metaloco.observation import OBSERVATION_SIZE
 from drake_metaloco.scenario import ScenarioError, load_scenario
 
@@ -142,6 +143,16 @@ def default_mpc_config(
         )
     except ValueError as error:
         raise TrainingError(str(error)) from None
+    valid = sorted(
+        f.name
+        for f in dataclasses.fields(WalkingReward)
+        if f.init and f.name != "indices" and not f.name.startswith("_")
+    )
+    unknown = sorted(set(config.reward_options) - set(valid))
+    if unknown:
+        raise TrainingError(
+            f"unknown --reward options {', '.join(unknown)}; valid: {', '.join(valid)}"
+        )
     try:
         make_reward(config)
     except (TypeError, ValueError) as error:

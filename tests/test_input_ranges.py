@@ -96,3 +96,23 @@ def test_unwritable_outputs_are_refused_before_the_work(target, tmp_path):
     assert result.returncode == 2
     assert "cannot write --output" in result.stderr and "Traceback" not in result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["blocker"]  # nothing left behind
+
+
+def test_unknown_reward_options_list_the_valid_ones(tmp_path):
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "drake_metaloco.train",
+            "--reward",
+            '{"no_such_key": 1}',
+            "--out",
+            str(tmp_path / "run"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert "no_such_key" in result.stderr and "velocity_scale" in result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "run").exists()
