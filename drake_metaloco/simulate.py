@@ -22,6 +22,7 @@ from drake_metaloco.controllers import (
     DEFAULT_CONTROLLER,
     DEFAULT_TORCH_THREADS,
     ControllerError,
+    controller_choices,
     make_controller,
     set_torch_threads,
 )
@@ -177,8 +178,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario-text", help="YAML that overrides the scenario's fields")
     parser.add_argument(
         "--controller",
-        help="stand, random, expert:NAME|PATH or meta:NAME|PATH (default: the scenario's "
-        f"controller, else {DEFAULT_CONTROLLER})",
+        help=f"{controller_choices()} (default: the scenario's controller, else "
+        f"{DEFAULT_CONTROLLER})",
     )
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
     parser.add_argument("--seed", type=int, default=0)
