@@ -297,6 +297,16 @@ class _WarmStartedPlanner(_SamplingPlanner):
             )
         return torch.cat((previous[1:], previous[-1:]))
 
+    def _initial_std(self, initial_std: float | Tensor | None) -> Tensor:
+        """(H, A) std each step starts from: `initial_std`, default a quarter of the box
+        width, at least the planner's `std_floor`."""
+        if initial_std is None:
+            initial = (self.sampler.upper - self.sampler.lower) / 4.0
+        else:
+            initial = torch.as_tensor(initial_std, dtype=torch.float32, device=self.device)
+        initial = initial.expand(self.sampler.action_dim).clamp(min=self.std_floor)
+        return initial.expand(self.horizon, -1).contiguous()
+
     def _first_action_in_bounds(self, action: Tensor, history: Tensor) -> Tensor:
         """Clip a mean's first action into the first step's interval (convexity keeps it
         there up to rounding)."""
@@ -369,13 +379,7 @@ class CrossEntropyPlanner(_WarmStartedPlanner):
         self.std_floor = float(std_floor)
         self.momentum = float(momentum)
         self.return_mean_elites = return_mean_elites
-        box_width = self.sampler.upper - self.sampler.lower
-        if initial_std is None:
-            initial = box_width / 4.0
-        else:
-            initial = torch.as_tensor(initial_std, dtype=torch.float32, device=self.device)
-        initial = initial.expand(self.sampler.action_dim).clamp(min=self.std_floor)
-        self.initial_std = initial.expand(self.horizon, -1).contiguous()
+        self.initial_std = self._initial_std(initial_std)
         self.model_evaluations_per_step = self.iterations * self.population * self.horizon
 
     def plan(
@@ -546,13 +550,7 @@ class ICEMPlanner(_WarmStartedPlanner):
         self.momentum = float(momentum)
         self.std_floor = float(std_floor)
         self.return_mean_elites = return_mean_elites
-        box_width = self.sampler.upper - self.sampler.lower
-        if initial_std is None:
-            initial = box_width / 4.0
-        else:
-            initial = torch.as_tensor(initial_std, dtype=torch.float32, device=self.device)
-        initial = initial.expand(self.sampler.action_dim).clamp(min=self.std_floor)
-        self.initial_std = initial.expand(self.horizon, -1).contiguous()
+        self.initial_std = self._initial_std(initial_std)
         # Most rows per step: every population, the kept elites at every iteration (the
         # previous step's at the first), the mean at the last.
         rows = sum(self.populations) + self.iterations * self.num_kept + 1
