@@ -437,8 +437,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
     set_torch_threads(args.threads)
-    if args.pooled:
-        try:
+    try:
+        if args.pooled:
             provenance = run_pooled_training(
                 args.experts,
                 args.out,
@@ -447,47 +447,38 @@ def main(argv: list[str] | None = None) -> int:
                 mirror=args.mirror,
                 planner_options=args.planner_options,
             )
-        except (MetaTrainingError, ValueError) as error:
-            print(f"error: {error}", file=sys.stderr)
-            return 2
-        print(
-            f"pooled model of {', '.join(args.experts)} in {provenance['wall_time_s']:.0f} s "
-            f"(held-out loss {provenance['heldout_loss']:.4f}); wrote {args.out}"
-        )
-        return 0
-    try:
-        config = ReptileConfig(
-            outer_iterations=args.iterations,
-            inner_steps=args.inner_steps,
-            inner_optimizer=args.inner_optimizer,
-            inner_learning_rate=args.inner_lr,
-            latent_learning_rate=args.latent_lr,
-            meta_step=args.meta_step,
-            latent_dim=args.latent_dim,
-            loss_units=args.loss_units,
-            condition_outputs=args.condition_outputs,
-            joint_fit_steps=args.joint_fit_steps,
-            joint_fit_learning_rate=args.joint_fit_lr,
-            latent_fit_steps=args.latent_fit_steps,
-            latent_fit_learning_rate=args.latent_fit_lr,
-            fit_learning_rate_decay=args.fit_lr_decay,
-            seed=args.seed,
-        )
-        provenance = run_meta_training(
-            args.experts,
-            args.out,
-            config,
-            adaptation=adaptation_config(args.adapter_options),
-            planner_options=args.planner_options,
-            mirror=args.mirror,
-        )
+            done = f"pooled model (held-out loss {provenance['heldout_loss']:.4f}) in {args.out}"
+        else:
+            config = ReptileConfig(
+                outer_iterations=args.iterations,
+                inner_steps=args.inner_steps,
+                inner_optimizer=args.inner_optimizer,
+                inner_learning_rate=args.inner_lr,
+                latent_learning_rate=args.latent_lr,
+                meta_step=args.meta_step,
+                latent_dim=args.latent_dim,
+                loss_units=args.loss_units,
+                condition_outputs=args.condition_outputs,
+                joint_fit_steps=args.joint_fit_steps,
+                joint_fit_learning_rate=args.joint_fit_lr,
+                latent_fit_steps=args.latent_fit_steps,
+                latent_fit_learning_rate=args.latent_fit_lr,
+                fit_learning_rate_decay=args.fit_lr_decay,
+                seed=args.seed,
+            )
+            provenance = run_meta_training(
+                args.experts,
+                args.out,
+                config,
+                adaptation=adaptation_config(args.adapter_options),
+                planner_options=args.planner_options,
+                mirror=args.mirror,
+            )
+            done = f"meta-trained model in {args.out / META_MODEL_FILE}"
     except (MetaTrainingError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    print(
-        f"meta-trained on {', '.join(args.experts)} in {provenance['wall_time_s']:.0f} s; "
-        f"wrote {args.out / META_MODEL_FILE}"
-    )
+    print(f"{', '.join(args.experts)}: {provenance['wall_time_s']:.0f} s; wrote the {done}")
     return 0
 
 

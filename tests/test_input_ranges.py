@@ -17,23 +17,26 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("text,field", CASES)
-def test_non_finite_or_absurd_scenario_numbers_are_refused(text, field, tmp_path):
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "drake_metaloco.simulate",
-            "--controller",
-            "stand",
-            "--scenario-text",
-            text,
-            "--output",
-            str(tmp_path / "replay.html"),
-        ],
+def _run(command: str, *flags: str) -> subprocess.CompletedProcess:
+    """`python -m drake_metaloco.COMMAND FLAGS...`, as a user runs it."""
+    return subprocess.run(
+        [sys.executable, "-m", f"drake_metaloco.{command}", *flags],
         capture_output=True,
         text=True,
         timeout=120,
+    )
+
+
+@pytest.mark.parametrize("text,field", CASES)
+def test_non_finite_or_absurd_scenario_numbers_are_refused(text, field, tmp_path):
+    result = _run(
+        "simulate",
+        "--controller",
+        "stand",
+        "--scenario-text",
+        text,
+        "--output",
+        str(tmp_path / "replay.html"),
     )
     assert result.returncode == 2, result.stderr
     assert field in result.stderr
@@ -51,20 +54,7 @@ def test_non_finite_or_absurd_scenario_numbers_are_refused(text, field, tmp_path
     ],
 )
 def test_empty_text_and_out_of_range_seeds_are_refused(flags, message):
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "drake_metaloco.simulate",
-            "--controller",
-            "stand",
-            "--no-replay",
-            *flags,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = _run("simulate", "--controller", "stand", "--no-replay", *flags)
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr
@@ -75,23 +65,16 @@ def test_unwritable_outputs_are_refused_before_the_work(target, tmp_path):
     blocker = tmp_path / "blocker"
     blocker.write_text("a file, not a folder")
     output = blocker / "replay.html" if target == "file_as_parent" else tmp_path
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "drake_metaloco.simulate",
-            "--controller",
-            "stand",
-            "--duration",
-            "5",
-            "--output",
-            str(output),
-            "--metrics-json",
-            str(tmp_path / "metrics.json"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
+    result = _run(
+        "simulate",
+        "--controller",
+        "stand",
+        "--duration",
+        "5",
+        "--output",
+        str(output),
+        "--metrics-json",
+        str(tmp_path / "metrics.json"),
     )
     assert result.returncode == 2
     assert "cannot write --output" in result.stderr and "Traceback" not in result.stderr
@@ -99,20 +82,7 @@ def test_unwritable_outputs_are_refused_before_the_work(target, tmp_path):
 
 
 def test_unknown_reward_options_list_the_valid_ones(tmp_path):
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "drake_metaloco.train",
-            "--reward",
-            '{"no_such_key": 1}',
-            "--out",
-            str(tmp_path / "run"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = _run("train", "--reward", '{"no_such_key": 1}', "--out", str(tmp_path / "run"))
     assert result.returncode == 2
     assert "no_such_key" in result.stderr and "velocity_scale" in result.stderr
     assert "Traceback" not in result.stderr and not (tmp_path / "run").exists()

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
-from test_planner import TOY_INDICES, toy_sampler
+from test_planner import TOY_INDICES, VELOCITY_ONLY, toy_sampler
 from test_sampling import POSITION_TOLERANCE, limit_violations, viable_problems
 
 from drake_metaloco.learning import CrossEntropyPlanner, WalkingReward
@@ -38,14 +38,7 @@ def _best_return(planner, seed: int) -> float:
 
 def test_icem_finds_the_optimum_with_fewer_model_rows_than_cem():
     # Optimum: every step at velocity 0.3; the reward is 1 per step at the command.
-    reward = WalkingReward(
-        indices=TOY_INDICES,
-        velocity_scale=0.1,
-        height_weight=0.0,
-        roll_weight=0.0,
-        pitch_weight=0.0,
-        yaw_weight=0.0,
-    )
+    reward = VELOCITY_ONLY
     sampler = toy_sampler(12)
     icem = ICEMPlanner(_position_model, reward, sampler, population=40, iterations=3, horizon=8)
     cem = CrossEntropyPlanner(
