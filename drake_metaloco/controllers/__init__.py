@@ -15,7 +15,7 @@ DEFAULT_CONTROLLER = "expert:default"
 
 # The threading rule: one torch intra-op thread per controller unless a command's
 # --threads says otherwise. Two threads on two cores collapse as soon as anything else
-# runs (MPC step 15 -> 47 ms beside one busy process); one thread costs ~1.3x when idle.
+# runs (MPC step 20 -> 47 ms beside one busy process; one thread: 19.8 -> 20.5 ms, README).
 DEFAULT_TORCH_THREADS = 1
 
 

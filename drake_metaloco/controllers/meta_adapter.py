@@ -34,7 +34,7 @@ from drake_metaloco.controllers.base import CONTROL_PERIOD_S
 from drake_metaloco.controllers.mpc import MpcController
 from drake_metaloco.controllers.registry import resolve_learned, shipped_learned
 from drake_metaloco.learning.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
-from drake_metaloco.learning.agent import MpcConfig
+from drake_metaloco.learning.agent import MpcConfig, joint_angles_or_none
 from drake_metaloco.learning.reptile import MetaModel
 from drake_metaloco.observation import OBSERVATION_SIZE
 
@@ -262,7 +262,10 @@ def load_meta_controller(
             adaptation = AdaptationConfig(**values.get("adaptation", {}))
             by_condition = values.get("condition_nominal_joint_positions")
             if by_condition is not None:
-                centers = [_center(by_condition[name], name) for name in meta_model.condition_names]
+                centers = [
+                    joint_angles_or_none(by_condition[name], f"the box centre of {name!r}")
+                    for name in meta_model.condition_names
+                ]
         except (ValueError, KeyError, TypeError) as error:
             raise ValueError(f"{config_path}: {error}") from None
     if adaptation_overrides:
@@ -273,12 +276,3 @@ def load_meta_controller(
     return MetaController(
         meta_model, mpc_config, adaptation, condition_centers=centers, device=device
     )
-
-
-def _center(values: list[float] | None, condition: str) -> tuple[float, ...] | None:
-    if values is None:
-        return None
-    center = tuple(float(v) for v in values)
-    if len(center) != robot.NUM_JOINTS or not np.all(np.isfinite(center)):
-        raise ValueError(f"the box centre of condition {condition!r} needs 12 finite angles")
-    return center

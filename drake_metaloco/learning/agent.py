@@ -60,15 +60,23 @@ class MpcConfig:
                     f"got {values['action_half_range']!r}"
                 )
             values["action_half_range"] = half_range
-        if values.get("nominal_joint_positions") is not None:
-            center = tuple(float(v) for v in values["nominal_joint_positions"])
-            if len(center) != 12 or not all(np.isfinite(center)):
-                raise ValueError(
-                    "nominal_joint_positions needs 12 finite joint angles (rad), "
-                    f"got {values['nominal_joint_positions']!r}"
-                )
-            values["nominal_joint_positions"] = center
+        values["nominal_joint_positions"] = joint_angles_or_none(
+            values.get("nominal_joint_positions"), "nominal_joint_positions"
+        )
         return cls(**values)
+
+
+def joint_angles_or_none(values: Any, what: str) -> tuple[float, ...] | None:
+    """12 finite joint angles (rad) as a tuple, or None; ValueError naming `what` else."""
+    if values is None:
+        return None
+    try:
+        angles = tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        angles = ()
+    if len(angles) != 12 or not all(np.isfinite(angles)):
+        raise ValueError(f"{what} needs 12 finite joint angles (rad), got {values!r}")
+    return angles
 
 
 def make_action_sampler(
