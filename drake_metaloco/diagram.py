@@ -138,7 +138,14 @@ def MakeScenarioDiagram(
         context_perturbations.append(
             builder.AddNamedSystem(
                 f"amputation_{amputation.leg}",
-                Amputation(plant, scene_graph, amputation.leg, amputation.start_s, meshcat=meshcat),
+                Amputation(
+                    plant,
+                    scene_graph,
+                    amputation.leg,
+                    amputation.start_s,
+                    random_start_s=amputation.random_start_s or None,
+                    meshcat=meshcat,
+                ),
             )
         )
 

@@ -52,10 +52,16 @@ class MotorFaultConfig:
 
 @dataclasses.dataclass
 class AmputationConfig:
-    """A leg's lower part gone from `start_s` on."""
+    """A leg's lower part gone from `start_s` on, or from a time drawn by seed.
+
+    With `random_start_s: [low, high]` the loss time is drawn uniformly in that interval
+    (on the 50 Hz grid) for each seed, and `start_s` is ignored: training episodes that
+    lose the leg at a different moment of the gait each time.
+    """
 
     leg: str = "front_right"
     start_s: float = 0.0
+    random_start_s: list[float] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -252,6 +258,16 @@ def validate_scenario(scenario: Scenario) -> None:
                 f"unknown leg {amputation.leg!r}; valid legs: {', '.join(robot.LEG_NAMES)}"
             )
         _check_number(amputation.start_s, "amputation start_s", 0.0, MAX_DURATION_S)
+        if amputation.random_start_s:
+            interval = amputation.random_start_s
+            if len(interval) != 2:
+                raise ScenarioError(
+                    f"amputation random_start_s: need [low, high], got {len(interval)} values"
+                )
+            for value in interval:
+                _check_number(value, "amputation random_start_s", 0.0, MAX_DURATION_S)
+            if interval[0] > interval[1]:
+                raise ScenarioError("amputation random_start_s: need low <= high")
     command = scenario.command
     _check_schedule(command.times_s, command.values, "command")
     for value in (*command.values, command.random_low, command.random_high):

@@ -161,12 +161,12 @@ def default_mpc_config(
 
 
 def _three_leg_stance(scenario) -> list[float]:
-    """The optimised stance for the lower leg the scenario amputates from the start."""
+    """The optimised stance for the one lower leg the scenario amputates (at any time)."""
     from drake_metaloco.stance import optimize_three_leg_stance
 
-    legs = [a.leg for a in scenario.amputations if a.start_s == 0.0]
+    legs = [a.leg for a in scenario.amputations]
     if len(legs) != 1:
-        raise TrainingError("--three-leg-stance needs a condition with one leg amputated at 0 s")
+        raise TrainingError("--three-leg-stance needs a condition with one leg amputated")
     return [float(v) for v in optimize_three_leg_stance(legs[0]).joint_positions]
 
 

@@ -11,6 +11,8 @@ CASES = [
     ("pushes: [{start_s: 0.0, duration_s: 0.2, force_N: [0.0, .nan, 0.0]}]", "push force_N"),
     ("pushes: [{start_s: 0.0, duration_s: 0.2, force_N: [0.0, 1.0e9, 0.0]}]", "push force_N"),
     ("amputations: [{leg: front_left, start_s: .nan}]", "amputation start_s"),
+    ("amputations: [{leg: front_left, random_start_s: [3.0, 1.0]}]", "random_start_s"),
+    ("amputations: [{leg: front_left, random_start_s: [1.0]}]", "random_start_s"),
     ("command: {times_s: [0.0], values: [.inf]}", "command velocity"),
     ("duration_s: .inf", "duration_s"),
     ("motor_faults: [{joint: front_left_knee, angle_rad: .nan}]", "blocked angle"),

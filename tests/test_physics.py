@@ -132,6 +132,32 @@ def test_amputation_at_a_later_time_keeps_the_foot_until_then(build):
     assert roles[:25] == [1] * 25 and roles[25:] == [0] * (len(roles) - 25)
 
 
+def test_a_random_loss_time_is_drawn_by_seed_on_one_reused_diagram(build):
+    text = "amputations: [{leg: front_left, random_start_s: [0.2, 0.8]}]"
+    runner = build("default", "stand", text=text)
+    systems = runner.systems
+    frame = systems.plant.GetBodyFrameIdOrThrow(
+        systems.plant.GetBodyByName("front_left_lower_leg").index()
+    )
+
+    def loss_time(seed: int) -> float:
+        times = []
+
+        def record(step, root_context):
+            sg_context = systems.scene_graph.GetMyContextFromRoot(root_context)
+            inspector = systems.scene_graph.get_query_output_port().Eval(sg_context).inspector()
+            if inspector.NumGeometriesForFrameWithRole(frame, Role.kProximity) == 0:
+                times.append(root_context.get_time())
+
+        runner.run(duration_s=1.0, seed=seed, step_callback=record)
+        return times[0]
+
+    first = [loss_time(seed) for seed in range(6)]
+    assert all(0.2 - 1e-9 <= t <= 0.8 + 0.02 + 1e-9 for t in first)
+    assert len({round(t, 6) for t in first}) > 2  # seeds differ
+    assert [loss_time(seed) for seed in range(3)] == first[:3]  # one seed, one time
+
+
 def test_a_reused_diagram_resets_every_perturbation(build):
     runner = build("damaged_motor", "random")
     first = runner.run(duration_s=0.5, seed=2)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import numpy as np
 from pydrake.geometry import Meshcat, Role, SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
@@ -12,6 +15,8 @@ from drake_metaloco import robot
 # Mass left on the amputated lower leg: small enough not to matter, large enough
 # to keep the mass matrix well conditioned.
 _REMAINING_MASS_KG = 1e-5
+# Random loss times fall on the controller's grid, as a scheduled one would.
+_LOSS_TIME_STEP_S = 0.02
 
 
 class Amputation(LeafSystem):
@@ -20,7 +25,10 @@ class Amputation(LeafSystem):
     The knee is locked, the lower leg keeps a negligible mass and loses its proximity
     role, so it no longer touches anything; the joints stay in the state and the
     controllers keep commanding all 12 (as a real robot's would). In a Meshcat
-    recording the part disappears at `start_s`.
+    recording the part disappears at `start_s`. With `random_start_s = (low, high)` the
+    loss time is a parameter of the context drawn by `SetSeed`, uniform on the 50 Hz
+    grid in [low, high], so one diagram serves episodes that lose the leg at different
+    moments of the gait.
 
     .. pydrake_system::
 
@@ -32,6 +40,7 @@ class Amputation(LeafSystem):
         plant, scene_graph: the SpotMicro plant and its SceneGraph.
         leg: one of `robot.LEG_NAMES`.
         start_s: when the part is gone (0 for a robot that starts on three legs).
+        random_start_s: if given, (low, high): the loss time is drawn by seed instead.
         meshcat: where the replay is recorded, if any.
         meshcat_prefix: the MeshcatVisualizer's prefix for illustration geometry.
     """
@@ -43,6 +52,7 @@ class Amputation(LeafSystem):
         leg: str,
         start_s: float = 0.0,
         *,
+        random_start_s: Sequence[float] | None = None,
         meshcat: Meshcat | None = None,
         meshcat_prefix: str = "visualizer",
     ) -> None:
@@ -51,7 +61,12 @@ class Amputation(LeafSystem):
         self._plant = plant
         self._scene_graph = scene_graph
         self._leg = leg
-        self._start_s = start_s
+        if random_start_s is not None and (
+            len(random_start_s) != 2 or not 0.0 <= random_start_s[0] <= random_start_s[1]
+        ):
+            raise ValueError(f"random_start_s: need 0 <= low <= high, got {random_start_s}")
+        self._random_start_s = None if random_start_s is None else tuple(random_start_s)
+        self._start_s_index = self.DeclareNumericParameter(BasicVector([start_s]))
         self._lower_leg = plant.GetBodyByName(body_name)
         self._knee = plant.GetJointByName(f"{leg}_knee")
         inspector = scene_graph.model_inspector()
@@ -65,11 +80,25 @@ class Amputation(LeafSystem):
     def leg(self) -> str:
         return self._leg
 
-    def amputated_at(self, time: float) -> bool:
-        return time >= self._start_s
+    def SetSeed(self, context: Context, seed: int) -> None:
+        if self._random_start_s is None:
+            return
+        low, high = (round(t / _LOSS_TIME_STEP_S) for t in self._random_start_s)
+        step = np.random.default_rng([seed, 0xA4B7]).integers(low, high + 1)
+        self.set_start_time(context, float(step * _LOSS_TIME_STEP_S))
+
+    def start_time(self, context: Context) -> float:
+        """When the part is gone in this episode (seconds)."""
+        return float(context.get_numeric_parameter(self._start_s_index).GetAtIndex(0))
+
+    def set_start_time(self, context: Context, start_s: float) -> None:
+        context.get_mutable_numeric_parameter(self._start_s_index).SetAtIndex(0, start_s)
+
+    def amputated_at(self, context: Context, time: float) -> bool:
+        return time >= self.start_time(context)
 
     def CalcAmputated(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, float(self.amputated_at(context.get_time())))
+        output.SetAtIndex(0, float(self.amputated_at(context, context.get_time())))
 
     def is_applied(self, root_context: Context) -> bool:
         """Whether the part is gone in this context."""
@@ -79,7 +108,8 @@ class Amputation(LeafSystem):
 
     def ApplyToContext(self, root_context: Context) -> None:
         time = root_context.get_time()
-        if not self.amputated_at(time) or self.is_applied(root_context):
+        own_context = self.GetMyContextFromRoot(root_context)
+        if not self.amputated_at(own_context, time) or self.is_applied(root_context):
             return
         plant_context = self._plant.GetMyMutableContextFromRoot(root_context)
         scene_graph_context = self._scene_graph.GetMyMutableContextFromRoot(root_context)
