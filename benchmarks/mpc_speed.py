@@ -24,10 +24,10 @@ import time
 import torch
 
 from drake_metaloco import robot
-from drake_metaloco.controllers.mpc import MpcController, load_expert, resolve_expert
+from drake_metaloco.blocks.controllers.mpc import MpcController, load_expert, resolve_expert
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
-from drake_metaloco.learning.agent import MpcConfig
+from drake_metaloco.learning.planning.mpc_config import MpcConfig
 from drake_metaloco.scenario import load_scenario
 
 
@@ -56,8 +56,8 @@ def mpc_step_ms(model, config: MpcConfig, steps: int) -> float:
 def meta_adapter_row(meta: str, steps: int = 60, planner_options: dict | None = None) -> None:
     """The meta-adapter's step time and adapter + MPC together, per 50 Hz step; with
     `planner_options`, the shipped planner with these options changed."""
-    from drake_metaloco.controllers import make_controller
-    from drake_metaloco.controllers.meta_adapter import MetaController
+    from drake_metaloco.blocks.controllers import make_controller
+    from drake_metaloco.blocks.controllers.meta_adapter import MetaController
 
     try:
         controller = make_controller(f"meta:{meta}")

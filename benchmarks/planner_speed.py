@@ -21,10 +21,10 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig
-from drake_metaloco.learning.planner import make_planner
-from drake_metaloco.learning.reward import SPOTMICRO_STATE_DIM, WalkingReward
-from drake_metaloco.learning.sampling import ConstrainedActionSampler
+from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
+from drake_metaloco.learning.planning.planners import make_planner
+from drake_metaloco.learning.planning.reward import SPOTMICRO_STATE_DIM, WalkingReward
+from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 
 ACTION_DIM = 12
 #: The authors' per-leg action box (shoulder, leg, foot), four legs.

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import torch
 
-from drake_metaloco.controllers import make_controller
+from drake_metaloco.blocks.controllers import make_controller
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
+from drake_metaloco.programs.simulate import run
 from drake_metaloco.scenario import load_scenario
-from drake_metaloco.simulate import run
 
 
 def main() -> None:

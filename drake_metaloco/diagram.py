@@ -16,15 +16,15 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import MatrixGain
 
 from drake_metaloco import robot
-from drake_metaloco.command import VelocityCommandSource
-from drake_metaloco.joint_pd import JointPdController
-from drake_metaloco.observation import ObservationSystem
-from drake_metaloco.perturbations import ContextPerturbation
-from drake_metaloco.perturbations.amputation import Amputation
-from drake_metaloco.perturbations.friction import FrictionSchedule
-from drake_metaloco.perturbations.motor_fault import MotorFault
-from drake_metaloco.perturbations.push import BaseForceSchedule, ForceInterval
-from drake_metaloco.plant import AddSpotMicro, joint_state_selector
+from drake_metaloco.blocks.command import VelocityCommandSource
+from drake_metaloco.blocks.joint_pd import JointPdController
+from drake_metaloco.blocks.observation import ObservationSystem
+from drake_metaloco.blocks.perturbations import ContextPerturbation
+from drake_metaloco.blocks.perturbations.amputation import Amputation
+from drake_metaloco.blocks.perturbations.friction import FrictionSchedule
+from drake_metaloco.blocks.perturbations.motor_fault import MotorFault
+from drake_metaloco.blocks.perturbations.push import BaseForceSchedule, ForceInterval
+from drake_metaloco.blocks.plant import AddSpotMicro, joint_state_selector
 from drake_metaloco.scenario import Scenario
 
 REPLAY_FRAMES_PER_SECOND = 32.0
@@ -71,7 +71,7 @@ def MakeScenarioDiagram(
     meshcat: Meshcat | None = None,
     name: str = "scenario",
 ) -> ScenarioDiagram:
-    """Builds the diagram of `scenario` around `controller` (see `drake_metaloco.controllers`).
+    """Builds the diagram of `scenario` around `controller` (`drake_metaloco.blocks.controllers`).
 
     With `meshcat`, a MeshcatVisualizer (illustration role) is added so runs can be
     recorded. The diagram is reusable: reset a context with

@@ -15,9 +15,9 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from drake_metaloco import robot
-from drake_metaloco.controllers.base import CONTROL_PERIOD_S
+from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
+from drake_metaloco.blocks.observation import FORWARD_VELOCITY, PITCH, ROLL
 from drake_metaloco.diagram import ScenarioDiagram
-from drake_metaloco.observation import FORWARD_VELOCITY, PITCH, ROLL
 
 FALL_ANGLE_RAD = math.pi / 4
 # Beyond this base speed the state is not a robot's any more but a numerical blow-up:

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from drake_metaloco.controllers import ControllerError
+from drake_metaloco.blocks.controllers import ControllerError
 from drake_metaloco.scenario import ScenarioError
 
 SERIES_DIR = "series"
@@ -69,10 +69,10 @@ def run_task(task: EpisodeTask) -> tuple[dict[str, Any], dict[str, np.ndarray] |
     """Runs one episode (in whichever process or Ray worker) and returns its metrics row
     and, for a task that keeps it, its time series (written by the caller, so a worker on
     another machine needs no access to the output directory)."""
-    from drake_metaloco.controllers import make_controller
+    from drake_metaloco.blocks.controllers import make_controller
+    from drake_metaloco.blocks.observation import FORWARD_VELOCITY
     from drake_metaloco.diagram import MakeScenarioDiagram
     from drake_metaloco.episode import EpisodeRunner, episode_metrics
-    from drake_metaloco.observation import FORWARD_VELOCITY
     from drake_metaloco.scenario import load_scenario
 
     cache_key = (task.controller, task.scenario, task.scenario_text)
@@ -101,7 +101,7 @@ def run_task(task: EpisodeTask) -> tuple[dict[str, Any], dict[str, np.ndarray] |
 
 
 def _init_worker() -> None:
-    from drake_metaloco.controllers import set_torch_threads
+    from drake_metaloco.blocks.controllers import set_torch_threads
 
     set_torch_threads(1)  # one thread per worker process: the threading rule
 
@@ -593,7 +593,7 @@ def _series_of(row: dict[str, Any], out: Path) -> dict[str, np.ndarray] | None:
 
 def _leg_loss_plot(rows: list[dict[str, Any]], out: Path, names: list[str]) -> None:
     """Mean condition likelihoods against the time since the loss, one panel per leg."""
-    from drake_metaloco.controllers.base import CONTROL_PERIOD_S
+    from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
 
     plt = _pyplot()
     figure, axes = plt.subplots(1, len(LEGS), figsize=(14, 3.2), sharey=True)
@@ -1180,11 +1180,11 @@ def _likelihood_plot(rows, label: str, path: Path, title: str) -> dict[int, str]
 
 
 def _condition_names_of(rows, label: str) -> list[str]:
-    from drake_metaloco.controllers.meta_adapter import resolve_meta_model
+    from drake_metaloco.blocks.controllers.meta_adapter import resolve_meta_model
 
     controller = next(row["controller"] for row in rows if row["row"] == label)
-    from drake_metaloco.controllers.meta_adapter import META_MODEL_FILE
-    from drake_metaloco.learning.reptile import MetaModel
+    from drake_metaloco.blocks.controllers.meta_adapter import META_MODEL_FILE
+    from drake_metaloco.learning.meta.reptile import MetaModel
 
     try:
         directory = resolve_meta_model(controller.removeprefix("meta:"))
@@ -1470,7 +1470,7 @@ def _speed_section(out: Path) -> str:
 
 def record_evaluation(controller: str, command: str, summary: dict[str, Any]) -> None:
     """Writes a study's figures into a shipped model's metadata (`expert.json`)."""
-    from drake_metaloco.controllers.mpc import EXPERT_CONFIG_FILE, resolve_expert
+    from drake_metaloco.blocks.controllers.mpc import EXPERT_CONFIG_FILE, resolve_expert
 
     if not controller.startswith("expert:"):
         return
@@ -1485,7 +1485,7 @@ def record_evaluation(controller: str, command: str, summary: dict[str, Any]) ->
 
 def _check_controllers(controllers: set[str]) -> None:
     """Fails before any episode runs if a controller cannot be built."""
-    from drake_metaloco.controllers import make_controller
+    from drake_metaloco.blocks.controllers import make_controller
 
     for controller in sorted(controllers):
         make_controller(controller)

@@ -16,7 +16,7 @@ from pydrake.common.yaml import yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from drake_metaloco import robot
-from drake_metaloco.plant import default_plant_config
+from drake_metaloco.blocks.plant import default_plant_config
 
 
 class ScenarioError(ValueError):

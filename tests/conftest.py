@@ -10,7 +10,7 @@ torch.set_num_threads(1)
 @pytest.fixture
 def build():
     """Builds a scenario diagram: build(scenario_name, controller, text=None)."""
-    from drake_metaloco.controllers import make_controller
+    from drake_metaloco.blocks.controllers import make_controller
     from drake_metaloco.diagram import MakeScenarioDiagram
     from drake_metaloco.episode import EpisodeRunner
     from drake_metaloco.scenario import load_scenario

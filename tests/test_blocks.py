@@ -11,13 +11,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_metaloco import robot
-from drake_metaloco.command import VelocityCommandSource
-from drake_metaloco.controllers import ControllerError, make_controller
-from drake_metaloco.joint_pd import JointPdController
-from drake_metaloco.observation import OBSERVATION_NAMES, Observation, observation_from_state
-from drake_metaloco.perturbations.friction import piecewise_linear
-from drake_metaloco.perturbations.push import BaseForceSchedule, ForceInterval
-from drake_metaloco.plant import AddSpotMicro
+from drake_metaloco.blocks.command import VelocityCommandSource
+from drake_metaloco.blocks.controllers import ControllerError, make_controller
+from drake_metaloco.blocks.joint_pd import JointPdController
+from drake_metaloco.blocks.observation import OBSERVATION_NAMES, Observation, observation_from_state
+from drake_metaloco.blocks.perturbations.friction import piecewise_linear
+from drake_metaloco.blocks.perturbations.push import BaseForceSchedule, ForceInterval
+from drake_metaloco.blocks.plant import AddSpotMicro
 
 
 def tick(system, context):

@@ -12,7 +12,7 @@ from drake_metaloco.scenario import scenario_names
 
 def simulate(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "drake_metaloco.simulate", *args],
+        [sys.executable, "-m", "drake_metaloco.programs.simulate", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -30,7 +30,7 @@ def test_help_and_list(tmp_path):
 def test_every_scenario_runs_for_a_fraction_of_a_second(tmp_path):
     # One process for all scenarios keeps this fast; each is a real CLI run.
     code = (
-        "import sys\nfrom drake_metaloco.simulate import main\n"
+        "import sys\nfrom drake_metaloco.programs.simulate import main\n"
         "for name in sys.argv[1:]:\n"
         "    rc = main(['--scenario', name, '--controller', 'random', '--duration', '0.2',"
         " '--output', name + '.html', '--metrics-json', name + '.json'])\n"
@@ -144,7 +144,7 @@ def test_scenario_file_of_ones_own(tmp_path):
 
 
 def test_every_scenario_controller_is_shipped():
-    from drake_metaloco.controllers import make_controller
+    from drake_metaloco.blocks.controllers import make_controller
     from drake_metaloco.scenario import load_scenario
 
     named = {name: load_scenario(name).controller for name in scenario_names()}
@@ -170,8 +170,8 @@ def test_scenario_controller_is_the_default_and_the_flag_overrides_it(tmp_path):
 
 
 def test_two_runs_with_one_seed_give_the_same_metrics(tmp_path):
+    from drake_metaloco.programs.simulate import run
     from drake_metaloco.scenario import load_scenario
-    from drake_metaloco.simulate import run
 
     def metrics(seed):
         values = run(
@@ -191,8 +191,8 @@ def test_two_runs_with_one_seed_give_the_same_metrics(tmp_path):
 def test_simulate_applies_the_threading_rule(threads, tmp_path):
     import torch
 
-    from drake_metaloco import simulate
-    from drake_metaloco.controllers import DEFAULT_TORCH_THREADS
+    from drake_metaloco.blocks.controllers import DEFAULT_TORCH_THREADS
+    from drake_metaloco.programs import simulate
 
     torch.set_num_threads(3)
     flags = [] if threads is None else ["--threads", str(threads)]

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_metaloco.render_diagrams import render_scenario_svg
+from drake_metaloco.programs.render_diagrams import render_scenario_svg
 from drake_metaloco.scenario import scenario_names
 
 DIAGRAMS = Path(__file__).parents[1] / "diagrams"

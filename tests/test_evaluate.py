@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from drake_metaloco import evaluate as evaluation
-from drake_metaloco.controllers.mpc import shipped_experts
+from drake_metaloco.blocks.controllers.mpc import shipped_experts
 
 needs_default_expert = pytest.mark.skipif(
     "default" not in shipped_experts(), reason="no shipped default expert"

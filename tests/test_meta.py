@@ -5,14 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from drake_metaloco.controllers import ControllerError, make_controller
-from drake_metaloco.controllers.meta_adapter import MetaController
+from drake_metaloco.blocks.controllers import ControllerError, make_controller
+from drake_metaloco.blocks.controllers.meta_adapter import MetaController
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
-from drake_metaloco.learning.reptile import ReptileConfig
-from drake_metaloco.meta_train import MetaTrainingError, main, run_meta_training
+from drake_metaloco.learning.meta.reptile import ReptileConfig
+from drake_metaloco.programs.meta_train import MetaTrainingError, main, run_meta_training
+from drake_metaloco.programs.train import TrainingConfig, default_mpc_config, train
 from drake_metaloco.scenario import load_scenario
-from drake_metaloco.train import TrainingConfig, default_mpc_config, train
 
 TINY_MPC = default_mpc_config("cem")
 TINY_MPC.planner_options = {"population": 16, "iterations": 1, "horizon": 2}
@@ -153,7 +153,7 @@ def test_fit_flags_reach_the_config_and_the_provenance_command(tiny_experts, tmp
 def tiny_three_leg_meta_model(tiny_experts, tmp_path_factory):
     """A tiny meta model of the default expert and a front-right amputation expert with
     its stance, meta-trained with the mirror images (the front-left condition)."""
-    from drake_metaloco.stance import optimize_three_leg_stance
+    from drake_metaloco.programs.stance import optimize_three_leg_stance
 
     root = tmp_path_factory.mktemp("three_legs")
     mpc = default_mpc_config(

@@ -9,13 +9,13 @@ import pytest
 import torch
 
 from drake_metaloco import robot
-from drake_metaloco.controllers import ControllerError, make_controller
-from drake_metaloco.controllers.mpc import MpcController
+from drake_metaloco.blocks.controllers import ControllerError, make_controller
+from drake_metaloco.blocks.controllers.mpc import MpcController
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
-from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig
+from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
+from drake_metaloco.programs.train import TrainingConfig, TrainingError, default_mpc_config, train
 from drake_metaloco.scenario import load_scenario
-from drake_metaloco.train import TrainingConfig, TrainingError, default_mpc_config, train
 
 TINY_MPC = default_mpc_config("cem")
 TINY_MPC.planner_options = {"population": 20, "iterations": 2, "horizon": 3}
@@ -142,7 +142,7 @@ def test_a_checkpoint_from_before_a_new_setting_resumes_with_its_default(tmp_pat
 def test_train_command_reports_bad_input_with_exit_code_2(tmp_path):
     def run(*args):
         return subprocess.run(
-            [sys.executable, "-m", "drake_metaloco.train", *args],
+            [sys.executable, "-m", "drake_metaloco.programs.train", *args],
             cwd=tmp_path,
             capture_output=True,
             text=True,

@@ -5,7 +5,7 @@ import pytest
 from pydrake.geometry import Role
 
 from drake_metaloco import robot
-from drake_metaloco.perturbations.friction import friction_in_force
+from drake_metaloco.blocks.perturbations.friction import friction_in_force
 
 MASS_G = robot.total_mass() * 9.81
 
@@ -168,7 +168,7 @@ def test_a_reused_diagram_resets_every_perturbation(build):
 def test_diverging_physics_ends_the_episode_at_the_last_sound_state():
     import numpy as np
 
-    from drake_metaloco.controllers.base import JointTargetController
+    from drake_metaloco.blocks.controllers.base import JointTargetController
     from drake_metaloco.diagram import MakeScenarioDiagram
     from drake_metaloco.episode import EpisodeRunner, episode_metrics
     from drake_metaloco.scenario import load_scenario

@@ -65,7 +65,7 @@ def test_a_saved_replay_draws_the_robot_and_plays_in_chromium(tmp_path):
         [
             sys.executable,
             "-m",
-            "drake_metaloco.simulate",
+            "drake_metaloco.programs.simulate",
             "--scenario",
             "default",
             "--controller",

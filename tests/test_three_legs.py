@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from drake_metaloco import robot
-from drake_metaloco.controllers.base import JointTargetController
+from drake_metaloco.blocks.controllers.base import JointTargetController
+from drake_metaloco.blocks.observation import OBSERVATION_NAMES, action_mirror, observation_mirror
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
-from drake_metaloco.observation import OBSERVATION_NAMES, action_mirror, observation_mirror
+from drake_metaloco.programs.stance import evaluate_stance, optimize_three_leg_stance
 from drake_metaloco.scenario import is_own_mirror_image, load_scenario, mirror_scenario
-from drake_metaloco.stance import evaluate_stance, optimize_three_leg_stance
 
 
 class _Playback(JointTargetController):

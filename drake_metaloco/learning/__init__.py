@@ -13,23 +13,29 @@
 The planner's speed against bare forward passes: ``benchmarks/planner_speed.py``.
 """
 
-from drake_metaloco.learning.adaptation import (
+from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
+from drake_metaloco.learning.meta.adaptation import (
     AdaptationConfig,
     AdaptationResult,
     MetaAdapter,
     load_parameters_into,
     working_copy,
 )
-from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
-from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
-from drake_metaloco.learning.forward_model import (
+from drake_metaloco.learning.meta.reptile import (
+    MetaModel,
+    ReptileConfig,
+    meta_step_size,
+    meta_train,
+)
+from drake_metaloco.learning.models.forward_model import (
     FoldedForwardModel,
     ForwardModel,
     ForwardModelConfig,
     evaluate_forward_model,
     fit_forward_model,
 )
-from drake_metaloco.learning.planner import (
+from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
+from drake_metaloco.learning.planning.planners import (
     PLANNERS,
     CrossEntropyPlanner,
     DynamicsModel,
@@ -40,15 +46,14 @@ from drake_metaloco.learning.planner import (
     make_planner,
     rollout_returns,
 )
-from drake_metaloco.learning.reptile import MetaModel, ReptileConfig, meta_step_size, meta_train
-from drake_metaloco.learning.reward import (
+from drake_metaloco.learning.planning.reward import (
     FALL_TILT,
     SPOTMICRO_STATE_DIM,
     StateIndices,
     WalkingReward,
     fallen,
 )
-from drake_metaloco.learning.sampling import ConstrainedActionSampler
+from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 
 __all__ = [
     "AdaptationConfig",

@@ -12,7 +12,7 @@ sign, angles about y (pitch, hip pitch, knee) keep it; angular velocities follow
 angles, linear velocities their components (lateral velocity changes sign).
 
 The maps themselves are built from entry names by the robot's side (see
-`drake_metaloco.observation.observation_mirror`); this module knows no robot.
+`drake_metaloco.blocks.observation.observation_mirror`); this module knows no robot.
 """
 
 from __future__ import annotations

@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from drake_metaloco.learning.adaptation import (
+from drake_metaloco.learning.dataset import TransitionArrays
+from drake_metaloco.learning.meta.adaptation import (
     AdaptationConfig,
     MetaAdapter,
     load_parameters_into,
     working_copy,
 )
-from drake_metaloco.learning.dataset import TransitionArrays
-from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig
-from drake_metaloco.learning.reptile import MetaModel, ReptileConfig, meta_train
+from drake_metaloco.learning.meta.reptile import MetaModel, ReptileConfig, meta_train
+from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
 
 DT = 0.1
 THETAS = (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0)

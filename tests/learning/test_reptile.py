@@ -7,8 +7,7 @@ import pytest
 import torch
 
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
-from drake_metaloco.learning.forward_model import ForwardModel, ForwardModelConfig
-from drake_metaloco.learning.reptile import (
+from drake_metaloco.learning.meta.reptile import (
     InnerOptimizer,
     MetaModel,
     ReptileConfig,
@@ -18,6 +17,7 @@ from drake_metaloco.learning.reptile import (
     normalized_mlp,
     with_latent,
 )
+from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
 
 DT = 0.1
 THETAS = (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0)
@@ -367,7 +367,7 @@ def test_mismatched_inputs_are_refused():
 
 
 def test_condition_loss_weights_are_inverse_squared_spreads_with_a_floor():
-    from drake_metaloco.learning.reptile import MIN_CONDITION_SPREAD, condition_loss_weights
+    from drake_metaloco.learning.meta.reptile import MIN_CONDITION_SPREAD, condition_loss_weights
 
     targets = torch.randn(5000, 3, generator=torch.Generator().manual_seed(0))
     targets *= torch.tensor([1.0, 0.5, 0.01])

@@ -4,7 +4,7 @@ Pushes act through the plant's `applied_spatial_force` port. The others must cha
 the plant's or SceneGraph's context, which a LeafSystem's own events cannot reach:
 they are LeafSystems that output their scheduled value and implement
 `ContextPerturbation.ApplyToContext`, which the stepping loop calls at every 50 Hz
-boundary (`drake_metaloco.simulate`).
+boundary (`drake_metaloco.programs.simulate`).
 """
 
 from typing import Protocol

@@ -42,7 +42,7 @@ def controller_choices() -> str:
 
 def make_controller(spec: str, *, device: str = "cpu") -> System:
     """Builds the controller `spec` names, e.g. "stand", "random" or "expert:default"."""
-    from drake_metaloco.controllers.simple import RandomController, StandController
+    from drake_metaloco.blocks.controllers.simple import RandomController, StandController
 
     if spec == "stand":
         return StandController()
@@ -58,7 +58,7 @@ def make_controller(spec: str, *, device: str = "cpu") -> System:
 
 
 def _make_expert(name_or_path: str, *, device: str) -> System:
-    from drake_metaloco.controllers.mpc import (
+    from drake_metaloco.blocks.controllers.mpc import (
         EXPERT_MODEL_FILE,
         MpcController,
         load_expert,
@@ -78,7 +78,7 @@ def _make_expert(name_or_path: str, *, device: str) -> System:
 def _make_meta(spec: str, *, device: str) -> System:
     """`NAME|PATH`, optionally `?option=value&...` over the adapter's settings, e.g.
     `meta:four_conditions?inner_steps=0&choose_condition=false` (adaptation off)."""
-    from drake_metaloco.controllers.meta_adapter import (
+    from drake_metaloco.blocks.controllers.meta_adapter import (
         META_MODEL_FILE,
         load_meta_controller,
         resolve_meta_model,
@@ -103,7 +103,7 @@ def _adapter_overrides(query: str) -> dict:
     import dataclasses
     import json
 
-    from drake_metaloco.learning.adaptation import AdaptationConfig
+    from drake_metaloco.learning.meta.adaptation import AdaptationConfig
 
     valid = [field.name for field in dataclasses.fields(AdaptationConfig)]
     overrides = {}

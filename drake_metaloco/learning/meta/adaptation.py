@@ -29,8 +29,7 @@ import torch
 import torch.nn.functional as functional
 from torch import Tensor
 
-from drake_metaloco.learning.forward_model import ForwardModel
-from drake_metaloco.learning.reptile import (
+from drake_metaloco.learning.meta.reptile import (
     InnerOptimizer,
     InnerOptimizerName,
     MetaModel,
@@ -38,6 +37,7 @@ from drake_metaloco.learning.reptile import (
     normalized_mlp,
     with_latent,
 )
+from drake_metaloco.learning.models.forward_model import ForwardModel
 
 ArrayLike = np.ndarray | Tensor
 

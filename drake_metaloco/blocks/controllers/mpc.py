@@ -13,11 +13,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, State
 
 from drake_metaloco import robot
-from drake_metaloco.controllers.base import JointTargetController
-from drake_metaloco.controllers.registry import resolve_learned, shipped_learned
-from drake_metaloco.learning.adaptation import load_parameters_into
-from drake_metaloco.learning.agent import MpcConfig, make_mpc_planner
-from drake_metaloco.learning.forward_model import ForwardModel
+from drake_metaloco.blocks.controllers.base import JointTargetController
+from drake_metaloco.blocks.controllers.registry import resolve_learned, shipped_learned
+from drake_metaloco.learning.meta.adaptation import load_parameters_into
+from drake_metaloco.learning.models.forward_model import ForwardModel
+from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
 
 EXPERT_MODEL_FILE = "model.pt"
 EXPERT_CONFIG_FILE = "expert.json"

@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
 from drake_metaloco import robot
-from drake_metaloco.observation import OBSERVATION_SIZE
+from drake_metaloco.blocks.observation import OBSERVATION_SIZE
 
 CONTROL_PERIOD_S = 1.0 / 50.0
 HISTORY_LENGTH = 3  # the sampler draws each action from the previous three

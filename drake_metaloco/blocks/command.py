@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from drake_metaloco.perturbations.friction import piecewise_linear, validate_schedule
+from drake_metaloco.blocks.perturbations.friction import piecewise_linear, validate_schedule
 
 _MAX_RANDOM_SEGMENTS = 512
 

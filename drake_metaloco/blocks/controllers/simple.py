@@ -9,8 +9,8 @@ import torch
 from pydrake.systems.framework import Context, State
 
 from drake_metaloco import robot
-from drake_metaloco.controllers.base import CONTROL_PERIOD_S, JointTargetController
-from drake_metaloco.learning.agent import MpcConfig, make_action_sampler
+from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S, JointTargetController
+from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_action_sampler
 
 
 class StandController(JointTargetController):

@@ -31,8 +31,8 @@ from typing import Any, Protocol
 import torch
 from torch import Tensor
 
-from drake_metaloco.learning.colored_noise import colored_noise
-from drake_metaloco.learning.sampling import ConstrainedActionSampler
+from drake_metaloco.learning.planning.colored_noise import colored_noise
+from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 
 
 class DynamicsModel(Protocol):

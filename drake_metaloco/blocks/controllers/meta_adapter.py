@@ -30,13 +30,13 @@ from pydrake.systems.framework import (
 )
 
 from drake_metaloco import robot
-from drake_metaloco.controllers.base import CONTROL_PERIOD_S
-from drake_metaloco.controllers.mpc import MpcController
-from drake_metaloco.controllers.registry import resolve_learned, shipped_learned
-from drake_metaloco.learning.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
-from drake_metaloco.learning.agent import MpcConfig, joint_angles_or_none
-from drake_metaloco.learning.reptile import MetaModel
-from drake_metaloco.observation import OBSERVATION_SIZE
+from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
+from drake_metaloco.blocks.controllers.mpc import MpcController
+from drake_metaloco.blocks.controllers.registry import resolve_learned, shipped_learned
+from drake_metaloco.blocks.observation import OBSERVATION_SIZE
+from drake_metaloco.learning.meta.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
+from drake_metaloco.learning.meta.reptile import MetaModel
+from drake_metaloco.learning.planning.mpc_config import MpcConfig, joint_angles_or_none
 
 META_MODEL_FILE = "meta_model.pt"
 META_CONFIG_FILE = "meta.json"

@@ -45,7 +45,7 @@ import torch.nn.functional as functional
 from torch import Tensor
 
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
-from drake_metaloco.learning.forward_model import (
+from drake_metaloco.learning.models.forward_model import (
     ForwardModel,
     ForwardModelConfig,
     _check_plain,

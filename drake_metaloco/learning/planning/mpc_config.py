@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from drake_metaloco.learning.planner import Planner, make_planner
-from drake_metaloco.learning.reward import StateIndices, WalkingReward
-from drake_metaloco.learning.sampling import ConstrainedActionSampler
+from drake_metaloco.learning.planning.planners import Planner, make_planner
+from drake_metaloco.learning.planning.reward import StateIndices, WalkingReward
+from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 
 
 @dataclasses.dataclass
@@ -40,7 +40,7 @@ class MpcConfig:
     # (hip roll, hip pitch, knee); None is the authors' box, `robot.ACTION_HALF_RANGE`.
     action_half_range: tuple[float, float, float] | None = None
     # Centre of that box, 12 joint angles in the robot's joint order; None is the
-    # four-legged nominal pose. A three-legged stance (`drake_metaloco.stance`) goes here.
+    # four-legged nominal pose. A three-legged stance (`drake_metaloco.programs.stance`) goes here.
     nominal_joint_positions: tuple[float, ...] | None = None
 
     def to_dict(self) -> dict[str, Any]:

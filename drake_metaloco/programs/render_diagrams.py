@@ -1,0 +1,45 @@
+"""Renders the system diagram of every scenario to `diagrams/<scenario>.svg`.
+
+    python -m drake_metaloco.render_diagrams [--controller stand] [--out diagrams]
+
+Needs Graphviz's `dot` (e.g. `apt-get install graphviz`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import pydot
+
+from drake_metaloco.blocks.controllers import DEFAULT_CONTROLLER, make_controller
+from drake_metaloco.diagram import MakeScenarioDiagram
+from drake_metaloco.scenario import load_scenario, scenario_names
+
+
+def render_scenario_svg(scenario_name: str, controller: str = DEFAULT_CONTROLLER) -> bytes:
+    """The SVG of a scenario's diagram, from Drake's `GetGraphvizString`."""
+    systems = MakeScenarioDiagram(
+        load_scenario(scenario_name), make_controller(controller), name=scenario_name
+    )
+    graphviz = systems.diagram.GetGraphvizString(max_depth=1)
+    (graph,) = pydot.graph_from_dot_data(graphviz)
+    return graph.create_svg()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--controller", default=DEFAULT_CONTROLLER)
+    parser.add_argument("--out", type=Path, default=Path("diagrams"))
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name in scenario_names():
+        path = args.out / f"{name}.svg"
+        path.write_bytes(render_scenario_svg(name, args.controller))
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

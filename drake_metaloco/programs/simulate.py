@@ -1,0 +1,264 @@
+"""Simulates a SpotMicro scenario headless and saves a Meshcat HTML replay.
+
+    python -m drake_metaloco.simulate --scenario amputation
+    python -m drake_metaloco.simulate --list
+
+The replay is a self-contained HTML page: open it in a browser, no server needed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from pydrake.geometry import Meshcat, MeshcatParams
+
+from drake_metaloco.blocks.controllers import (
+    DEFAULT_CONTROLLER,
+    DEFAULT_TORCH_THREADS,
+    ControllerError,
+    controller_choices,
+    make_controller,
+    set_torch_threads,
+)
+from drake_metaloco.diagram import MakeScenarioDiagram
+from drake_metaloco.episode import EpisodeRunner, episode_metrics
+from drake_metaloco.scenario import (
+    Scenario,
+    ScenarioError,
+    check_seed,
+    load_scenario,
+    scenario_descriptions,
+)
+
+DIVERGED_EXIT_CODE = 3  # the physics blew up; 2 is bad input
+_meshcat: Meshcat | None = None
+
+
+def shared_meshcat() -> Meshcat:
+    """One Meshcat server per process, on a free port; it needs no display."""
+    global _meshcat
+    if _meshcat is None:
+        _meshcat = Meshcat(MeshcatParams(port=0))
+    return _meshcat
+
+
+def default_replay_path(scenario_name: str, controller: str) -> Path:
+    safe_controller = controller.replace(":", "_").replace("/", "_")
+    return Path("outputs") / f"{scenario_name}_{safe_controller}.html"
+
+
+def scenario_controller(scenario: Scenario) -> str:
+    """The controller a scenario runs with by default: its own, else the package's."""
+    return scenario.controller or DEFAULT_CONTROLLER
+
+
+def run(
+    *,
+    scenario: Scenario,
+    scenario_name: str,
+    controller: str = DEFAULT_CONTROLLER,
+    duration_s: float | None = None,
+    seed: int = 0,
+    replay_path: Path | None = None,
+    stop_on_fall: bool = True,
+    condition_series_path: Path | None = None,
+) -> dict:
+    """Runs one episode and returns its metrics; writes the replay if `replay_path`.
+
+    The episode ends at a fall (|roll| or |pitch| > π/4) unless `stop_on_fall` is False.
+    With a `meta:` controller the condition likelihoods at every step are written to
+    `condition_series_path` (CSV), whose path the metrics then give.
+    """
+    if duration_s is not None and not duration_s > 0:
+        raise ScenarioError(f"--duration must be positive, got {duration_s}")
+    controller_system = make_controller(controller)
+    meshcat = shared_meshcat() if replay_path is not None else None
+    if meshcat is not None:
+        meshcat.Delete()
+    systems = MakeScenarioDiagram(
+        scenario, controller_system, meshcat=meshcat, name=f"{scenario_name}_{controller}"
+    )
+    runner = EpisodeRunner(systems)
+    log = runner.run(
+        duration_s=duration_s if duration_s is not None else scenario.duration_s,
+        seed=seed,
+        stop_on_fall=stop_on_fall,
+        record=replay_path is not None,
+    )
+    metrics = {"scenario": scenario_name, "controller": controller, "seed": seed}
+    metrics |= {"diverged": False} | episode_metrics(log)
+    if "condition_likelihoods" in log.extras:
+        metrics["condition_names"] = log.extras["condition_names"]
+        metrics["most_likely_condition_share"] = log.extras["most_likely_condition_share"]
+        if condition_series_path is not None:
+            _write_condition_series(Path(condition_series_path), log.extras)
+            metrics["condition_estimates_csv"] = str(condition_series_path)
+    if replay_path is not None:
+        _write_atomically(Path(replay_path), meshcat.StaticHtml())
+        metrics["replay"] = str(replay_path)
+    return metrics
+
+
+def check_writable(path: Path, flag: str) -> None:
+    """Raises ScenarioError unless a file can be written at `path` (its folder is created)."""
+    try:
+        if path.is_dir():
+            raise OSError("it is a directory")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.probe."):
+            pass
+        if path.exists() and not os.access(path, os.W_OK):
+            raise OSError("it is not writable")
+    except OSError as error:
+        reason = error.strerror or str(error)
+        raise ScenarioError(f"cannot write {flag} {path}: {reason}") from None
+
+
+def _write_condition_series(path: Path, extras: dict) -> None:
+    names = extras["condition_names"]
+    lines = ["time_s," + ",".join(f"likelihood_{name}" for name in names) + ",most_likely"]
+    for time_s, likelihoods in zip(
+        extras["condition_times_s"], extras["condition_likelihoods"], strict=True
+    ):
+        values = ",".join(f"{value:.6g}" for value in likelihoods)
+        lines.append(f"{time_s:.3f},{values},{names[int(likelihoods.argmax())]}")
+    _write_atomically(path, "\n".join(lines) + "\n")
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """Writes the whole file or nothing: a failed run leaves no partial replay."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(handle, "w") as file:
+            file.write(text)
+        os.chmod(temporary, 0o644)  # mkstemp makes it private; a replay is for sharing
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def _summary(metrics: dict) -> str:
+    fell = f"fell at {metrics['fell_at_s']:.2f} s" if metrics["fell"] else "did not fall"
+    lines = [
+        f"{metrics['scenario']} with {metrics['controller']} (seed {metrics['seed']}): "
+        f"{metrics['duration_s']:.2f} s simulated, {fell}",
+        f"  distance {metrics['distance_m']:+.3f} m, lateral drift "
+        f"{metrics['lateral_drift_m']:+.3f} m, mean forward velocity "
+        f"{metrics['mean_forward_velocity_mps']:+.3f} m/s",
+        f"  max |roll| {metrics['max_abs_roll_rad']:.3f} rad, max |pitch| "
+        f"{metrics['max_abs_pitch_rad']:.3f} rad, desired-joint jerk RMS "
+        f"{metrics['desired_joint_jerk_rms']:.3g} rad/s³",
+        f"  wall time {metrics['wall_time_s']:.2f} s ({metrics['realtime_factor']:.1f}× real time)",
+    ]
+    if "velocity_rmse_mps" in metrics:
+        lines.append(
+            f"  forward-velocity RMSE to the command {metrics['velocity_rmse_mps']:.3f} m/s"
+        )
+    if "mpc_step_ms_median" in metrics:
+        lines.append(f"  MPC step median {metrics['mpc_step_ms_median']:.1f} ms")
+    if "replay" in metrics:
+        lines.append(f"  replay: {metrics['replay']}")
+    return "\n".join(lines)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenario", default="default", help="scenario name (see --list)")
+    parser.add_argument("--scenario-file", type=Path, help="YAML file of named scenarios")
+    parser.add_argument("--scenario-text", help="YAML that overrides the scenario's fields")
+    parser.add_argument(
+        "--controller",
+        help=f"{controller_choices()} (default: the scenario's controller, else "
+        f"{DEFAULT_CONTROLLER})",
+    )
+    parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--output", type=Path, help="replay HTML path (default outputs/…)")
+    parser.add_argument("--no-replay", action="store_true", help="do not record a replay")
+    parser.add_argument("--metrics-json", type=Path, help="write the metrics here")
+    parser.add_argument(
+        "--continue-after-fall",
+        action="store_true",
+        help="simulate the whole duration even after a fall (default: end at the fall)",
+    )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=DEFAULT_TORCH_THREADS,
+        help=f"torch threads of the controller (default {DEFAULT_TORCH_THREADS}: robust when "
+        "anything else runs on the machine)",
+    )
+    parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.list:
+            for name, description in scenario_descriptions(args.scenario_file).items():
+                print(f"{name:22s} {description}")
+            return 0
+        set_torch_threads(args.threads)
+        check_seed(args.seed)
+        scenario = load_scenario(
+            args.scenario, filename=args.scenario_file, text=args.scenario_text
+        )
+        controller = args.controller or scenario_controller(scenario)
+        replay = None
+        if not args.no_replay:
+            replay = args.output or default_replay_path(args.scenario, controller)
+        # Checked before the work, so a long run never ends in an unwritable path.
+        for flag, path in (("--output", replay), ("--metrics-json", args.metrics_json)):
+            if path is not None:
+                check_writable(Path(path), flag)
+        metrics = run(
+            scenario=scenario,
+            scenario_name=args.scenario,
+            controller=controller,
+            duration_s=args.duration,
+            seed=args.seed,
+            replay_path=replay,
+            stop_on_fall=not args.continue_after_fall,
+            condition_series_path=(
+                args.metrics_json.with_suffix(".conditions.csv") if args.metrics_json else None
+            ),
+        )
+    except (ScenarioError, ControllerError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(_summary(metrics))
+    if args.metrics_json is not None:
+        _write_atomically(args.metrics_json, json.dumps(_json_safe(metrics), indent=2) + "\n")
+    if metrics["diverged"]:
+        print(
+            f"error: the simulation diverged at {metrics['diverged_at_s']:.2f} s; the metrics "
+            "stop at the last sound state",
+            file=sys.stderr,
+        )
+        return DIVERGED_EXIT_CODE
+    return 0
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {key: _json_safe(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(item) for item in value]
+    return value
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,615 @@
+"""Trains an expert for one condition with model-based RL (the paper's Algorithm 1).
+
+    python -m drake_metaloco.train --condition default --episodes 80 --out runs/default
+    python -m drake_metaloco.train --out runs/default --resume
+
+First `--random-episodes` episodes with the `random` controller; then, for each episode,
+the forward model is retrained on all data and a 10 s MPC episode in the scenario's
+diagram adds its transitions. After every episode the run is checkpointed (model,
+optimiser, dataset, random state, log), so `--resume` continues exactly where an
+interrupted run stopped. The output directory is an expert: `model.pt` + `expert.json`,
+usable as `--controller expert:DIR`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import io
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from drake_metaloco import robot
+from drake_metaloco.blocks.controllers import set_torch_threads
+from drake_metaloco.blocks.controllers.mpc import (
+    EXPERT_CONFIG_FILE,
+    EXPERT_MODEL_FILE,
+    MpcController,
+    resolve_expert,
+)
+from drake_metaloco.blocks.controllers.simple import RandomController
+from drake_metaloco.blocks.observation import OBSERVATION_SIZE
+from drake_metaloco.diagram import MakeScenarioDiagram
+from drake_metaloco.episode import EpisodeLog, EpisodeRunner, episode_metrics
+from drake_metaloco.learning.dataset import TransitionDataset
+from drake_metaloco.learning.models.forward_model import (
+    ForwardModel,
+    ForwardModelConfig,
+    fit_forward_model,
+)
+from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
+from drake_metaloco.learning.planning.reward import WalkingReward
+from drake_metaloco.scenario import ScenarioError, load_scenario
+
+CHECKPOINT_FILE = "checkpoint.pt"
+CONFIG_FILE = "training_config.json"
+LOG_FILE = "training_log.csv"
+DATASET_FILE = "dataset.npz"
+CURVE_FILE = "learning_curve.png"
+LOG_COLUMNS = (
+    "episode",
+    "controller",
+    "seed",
+    "duration_s",
+    "distance_m",
+    "fell",
+    "fell_at_s",
+    "reward",
+    "train_loss",
+    "heldout_loss",
+    "transitions",
+    "mpc_step_ms_median",
+    "train_time_s",
+    "episode_wall_time_s",
+    "total_wall_time_s",
+)
+
+PLANNER_BUDGETS = {  # equal model evaluations per step: 10 000 rows
+    "cem": {"population": 250, "iterations": 4, "horizon": 10},
+    "random_shooting": {"num_sequences": 1000, "horizon": 10},
+    "mppi": {"num_sequences": 1000, "horizon": 10, "iterations": 1},
+}
+
+
+class TrainingError(ValueError):
+    """Bad arguments, or a checkpoint that does not belong to this run."""
+
+
+DEFAULT_EPISODES = 80
+
+
+@dataclasses.dataclass
+class TrainingConfig:
+    condition: str = "default"
+    episodes: int = DEFAULT_EPISODES
+    random_episodes: int = 20
+    episode_duration_s: float = 10.0
+    seed: int = 0
+    epochs_per_episode: int = 5
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    heldout_fraction: float = 0.1
+    mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
+    # Fine-tuning: start from this expert's weights (a shipped name or a directory) and,
+    # with `init_data`, from its dataset too.
+    init_from: str | None = None
+    init_data: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> TrainingConfig:
+        values = dict(values)
+        values["mpc"] = MpcConfig.from_dict(values.get("mpc", {}))
+        return cls(**values)
+
+
+DEFAULT_REWARD_OPTIONS = {"height_target": 0.175}  # this model's standing height
+
+
+def default_mpc_config(
+    planner: str = "cem",
+    *,
+    constrained: bool = True,
+    reward_options: dict[str, Any] | None = None,
+    action_half_range: Sequence[float] | None = None,
+    nominal_joint_positions: Sequence[float] | None = None,
+) -> MpcConfig:
+    """The MPC that training uses unless told otherwise (see the README for why)."""
+    if planner not in PLANNER_BUDGETS:
+        raise TrainingError(f"unknown planner {planner!r}; valid: {', '.join(PLANNER_BUDGETS)}")
+    try:
+        config = MpcConfig.from_dict(
+            {
+                "planner": planner,
+                "planner_options": dict(PLANNER_BUDGETS[planner]),
+                "reward_options": DEFAULT_REWARD_OPTIONS | (reward_options or {}),
+                "constrained": constrained,
+                "action_half_range": action_half_range,
+                "nominal_joint_positions": nominal_joint_positions,
+            }
+        )
+    except ValueError as error:
+        raise TrainingError(str(error)) from None
+    valid = sorted(
+        f.name
+        for f in dataclasses.fields(WalkingReward)
+        if f.init and f.name != "indices" and not f.name.startswith("_")
+    )
+    unknown = sorted(set(config.reward_options) - set(valid))
+    if unknown:
+        raise TrainingError(
+            f"unknown --reward options {', '.join(unknown)}; valid: {', '.join(valid)}"
+        )
+    try:
+        make_reward(config)
+    except (TypeError, ValueError) as error:
+        raise TrainingError(f"invalid --reward options: {error}") from None
+    return config
+
+
+def _three_leg_stance(scenario) -> list[float]:
+    """The optimised stance for the one lower leg the scenario amputates (at any time)."""
+    from drake_metaloco.programs.stance import optimize_three_leg_stance
+
+    legs = [a.leg for a in scenario.amputations]
+    if len(legs) != 1:
+        raise TrainingError("--three-leg-stance needs a condition with one leg amputated")
+    return [float(v) for v in optimize_three_leg_stance(legs[0]).joint_positions]
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def episode_reward(log: EpisodeLog, reward_config: MpcConfig) -> float:
+    """The MPC's own reward summed over the episode's visited states."""
+    reward = make_reward(reward_config)
+    states = torch.as_tensor(log.observations[1:], dtype=torch.float32)
+    commands = torch.as_tensor(log.commands, dtype=torch.float32)
+    return float(reward(states, commands).sum()) if len(states) else 0.0
+
+
+class Trainer:
+    """Algorithm 1, one episode at a time, checkpointed after each."""
+
+    def __init__(self, config: TrainingConfig, out: Path) -> None:
+        self.config = config
+        self.out = out
+        scenario = load_scenario(config.condition)
+        random_controller = RandomController(
+            action_half_range=config.mpc.action_half_range,
+            nominal_joint_positions=config.mpc.nominal_joint_positions,
+        )
+        self._random_runner = EpisodeRunner(MakeScenarioDiagram(scenario, random_controller))
+        with torch.random.fork_rng():  # seeded initial weights, global RNG untouched
+            torch.manual_seed(config.seed)
+            self.model = ForwardModel(
+                ForwardModelConfig(state_dim=OBSERVATION_SIZE, action_dim=robot.NUM_JOINTS)
+            )
+        self._mpc = MpcController(self.model, config.mpc)
+        self._mpc_runner = EpisodeRunner(MakeScenarioDiagram(scenario, self._mpc))
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate)
+        self.dataset = TransitionDataset(
+            OBSERVATION_SIZE, robot.NUM_JOINTS, heldout_fraction=config.heldout_fraction
+        )
+        if config.init_from is not None:
+            self._start_from_expert(config.init_from, with_data=config.init_data)
+        self.generator = torch.Generator().manual_seed(config.seed)
+        self.rows: list[dict[str, Any]] = []
+        self.elapsed_s = 0.0
+        self.git_commits = [git_commit()]  # the code each (resumed) part ran
+
+    def _start_from_expert(self, spec: str, *, with_data: bool) -> None:
+        try:
+            directory = resolve_expert(spec)
+        except FileNotFoundError:
+            raise TrainingError(f"--init-from: no expert {spec!r}") from None
+        try:
+            source = ForwardModel.load(directory / EXPERT_MODEL_FILE)
+            self.model.load_state_dict(source.state_dict())
+        except (RuntimeError, ValueError) as error:
+            raise TrainingError(f"--init-from {spec}: {error}") from None
+        if with_data:
+            if not (directory / DATASET_FILE).is_file():
+                raise TrainingError(f"--init-data: expert {spec!r} ships no {DATASET_FILE}")
+            self.dataset = TransitionDataset.load(directory / DATASET_FILE)
+
+    @property
+    def next_episode(self) -> int:
+        return len(self.rows)
+
+    @property
+    def total_episodes(self) -> int:
+        return self.config.random_episodes + self.config.episodes
+
+    def run_episode(self) -> dict[str, Any]:
+        start = time.perf_counter()
+        episode = self.next_episode
+        seed = self.config.seed * 100_000 + episode
+        losses = {"train_loss": np.nan, "heldout_loss": np.nan}
+        train_time = 0.0
+        if episode < self.config.random_episodes:
+            runner, controller = self._random_runner, "random"
+        else:
+            runner, controller = self._mpc_runner, "mpc"
+            train_start = time.perf_counter()
+            # Statistics of all data so far; the weights are retrained right after. A
+            # fine-tuned model keeps the statistics its starting weights were trained under.
+            if self.config.init_from is None:
+                self.model.set_normalization(self.dataset, overwrite=True)
+            losses = fit_forward_model(
+                self.model,
+                self.dataset,
+                epochs=self.config.epochs_per_episode,
+                batch_size=self.config.batch_size,
+                generator=self.generator,
+                optimizer=self.optimizer,
+            )
+            train_time = time.perf_counter() - train_start
+        log = runner.run(duration_s=self.config.episode_duration_s, seed=seed)
+        if len(log.actions):
+            self.dataset.add_episode(log.observations, log.actions)
+        metrics = episode_metrics(log)
+        self.elapsed_s += time.perf_counter() - start
+        row = {
+            "episode": episode,
+            "controller": controller,
+            "seed": seed,
+            "duration_s": metrics["duration_s"],
+            "distance_m": metrics["distance_m"],
+            "fell": metrics["fell"],
+            "fell_at_s": metrics["fell_at_s"],
+            "reward": episode_reward(log, self.config.mpc),
+            "train_loss": losses["train_loss"],
+            "heldout_loss": losses["heldout_loss"],
+            "transitions": len(self.dataset),
+            "mpc_step_ms_median": metrics.get("mpc_step_ms_median"),
+            "train_time_s": train_time,
+            "episode_wall_time_s": time.perf_counter() - start,
+            "total_wall_time_s": self.elapsed_s,
+        }
+        self.rows.append(row)
+        return row
+
+    # Checkpoints -------------------------------------------------------------------
+
+    def save_checkpoint(self) -> None:
+        """Everything needed to continue exactly: written to temporary files, then renamed."""
+        self.dataset.save(self.out / (DATASET_FILE + ".tmp.npz"))
+        os.replace(self.out / (DATASET_FILE + ".tmp.npz"), self.out / DATASET_FILE)
+        checkpoint = {
+            "format": "drake_metaloco.training_checkpoint",
+            "version": 1,
+            "config": self.config.to_dict(),
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+            "rows": self.rows,
+            "elapsed_s": self.elapsed_s,
+            "git_commits": self.git_commits,
+            "dataset_episodes": self.dataset.num_episodes,
+        }
+        _atomic_torch_save(checkpoint, self.out / CHECKPOINT_FILE)
+        self._write_log()
+        self._write_expert()
+
+    def load_checkpoint(self) -> None:
+        path = self.out / CHECKPOINT_FILE
+        try:
+            checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as error:
+            raise TrainingError(f"cannot read checkpoint {path}: {error}") from None
+        if not isinstance(checkpoint, dict) or checkpoint.get("format") != (
+            "drake_metaloco.training_checkpoint"
+        ):
+            raise TrainingError(f"{path} is not a drake_metaloco training checkpoint")
+        # Only the number of MPC episodes may change on resume: a run can be extended.
+        # Settings added since the checkpoint was written take their defaults, as it ran.
+        try:
+            saved = TrainingConfig.from_dict(checkpoint["config"]).to_dict()
+        except (TypeError, ValueError) as error:
+            raise TrainingError(f"{path} holds an unreadable configuration: {error}") from None
+        saved["episodes"] = self.config.episodes
+        if saved != self.config.to_dict():
+            raise TrainingError(
+                f"{path} was made with another configuration; resume with the same "
+                f"arguments or a new --out (saved: {checkpoint['config']})"
+            )
+        try:
+            self.model.load_state_dict(checkpoint["model"])
+            self.optimizer.load_state_dict(checkpoint["optimizer"])
+            self.generator.set_state(checkpoint["generator"])
+            self.dataset = TransitionDataset.load(self.out / DATASET_FILE)
+        except (RuntimeError, ValueError, KeyError) as error:
+            raise TrainingError(
+                f"checkpoint in {self.out} does not fit this model: {error}"
+            ) from None
+        if self.dataset.num_episodes != checkpoint["dataset_episodes"]:
+            raise TrainingError(f"{self.out / DATASET_FILE} does not match {path}")
+        self.rows = list(checkpoint["rows"])
+        self.elapsed_s = float(checkpoint["elapsed_s"])
+        self.git_commits = [*checkpoint.get("git_commits", []), git_commit()]
+
+    def _write_log(self) -> None:
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=LOG_COLUMNS)
+        writer.writeheader()
+        writer.writerows(self.rows)
+        _atomic_write_text(self.out / LOG_FILE, buffer.getvalue())
+
+    def _write_expert(self) -> None:
+        metadata = {
+            "condition": self.config.condition,
+            "episodes_done": self.next_episode,
+            "transitions": len(self.dataset),
+        }
+        self.model.save(self.out / (EXPERT_MODEL_FILE + ".tmp"), metadata=metadata)
+        os.replace(self.out / (EXPERT_MODEL_FILE + ".tmp"), self.out / EXPERT_MODEL_FILE)
+        mpc_rows = [row for row in self.rows if row["controller"] == "mpc"]
+        expert = {
+            "mpc": self.config.mpc.to_dict(),
+            "training": {
+                "command": "python -m drake_metaloco.train "
+                + " ".join(
+                    f"{flag} {value}".strip() for flag, value in self._command_flags().items()
+                ),
+                "config": self.config.to_dict(),
+                "git_commit": self.git_commits[0],
+                "git_commits_of_resumed_parts": self.git_commits[1:],
+                "episodes_done": self.next_episode,
+                "mpc_episodes_done": len(mpc_rows),
+                "wall_time_s": round(self.elapsed_s, 1),
+                "transitions": len(self.dataset),
+                "last_10_mpc_distance_m": _mean([r["distance_m"] for r in mpc_rows[-10:]]),
+                "last_10_mpc_falls": sum(bool(r["fell"]) for r in mpc_rows[-10:]),
+            },
+        }
+        previous = self.out / EXPERT_CONFIG_FILE
+        if previous.is_file():  # keep an evaluation written by the evaluation command
+            evaluation = json.loads(previous.read_text()).get("evaluation")
+            if evaluation is not None:
+                expert["evaluation"] = evaluation
+        _atomic_write_text(previous, json.dumps(expert, indent=2) + "\n")
+
+    def _command_flags(self) -> dict[str, Any]:
+        flags = {
+            "--condition": self.config.condition,
+            "--episodes": self.config.episodes,
+            "--random-episodes": self.config.random_episodes,
+            "--episode-duration": self.config.episode_duration_s,
+            "--seed": self.config.seed,
+            "--epochs": self.config.epochs_per_episode,
+            "--planner": self.config.mpc.planner,
+            "--reward": "'" + json.dumps(self.config.mpc.reward_options) + "'",
+        }
+        if self.config.mpc.action_half_range is not None:
+            flags["--action-half-range"] = " ".join(map(str, self.config.mpc.action_half_range))
+        if self.config.mpc.nominal_joint_positions is not None:
+            flags["--three-leg-stance"] = ""
+        if self.config.init_from is not None:
+            flags["--init-from"] = self.config.init_from
+        if self.config.init_data:
+            flags["--init-data"] = ""
+        if not self.config.mpc.constrained:
+            flags["--unconstrained"] = ""
+        return flags | {"--out": str(self.out)}
+
+    def plot_learning_curve(self) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        episodes = [row["episode"] for row in self.rows]
+        figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        colors = [
+            "tab:gray"
+            if row["controller"] == "random"
+            else ("tab:red" if row["fell"] else "tab:blue")
+            for row in self.rows
+        ]
+        top.scatter(episodes, [row["distance_m"] for row in self.rows], c=colors, s=12)
+        top.set_ylabel("distance in 10 s (m)")
+        top.set_title(f"{self.config.condition}: grey random, blue MPC, red fell")
+        top.grid(alpha=0.3)
+        bottom.plot(episodes, [row["train_loss"] for row in self.rows], label="train")
+        bottom.plot(episodes, [row["heldout_loss"] for row in self.rows], label="held-out")
+        bottom.set_yscale("log")
+        bottom.set_ylabel("model MSE (normalised Δs)")
+        bottom.set_xlabel("episode")
+        bottom.legend()
+        bottom.grid(alpha=0.3)
+        figure.tight_layout()
+        figure.savefig(self.out / CURVE_FILE, dpi=110)
+        plt.close(figure)
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text(text)
+    os.replace(temporary, path)
+
+
+def _atomic_torch_save(value: Any, path: Path) -> None:
+    temporary = path.with_name(path.name + ".tmp")
+    torch.save(value, temporary)
+    os.replace(temporary, path)
+
+
+def train(
+    config: TrainingConfig, out: Path, *, resume: bool = False, progress: bool = True
+) -> Trainer:
+    """Runs (or resumes) a training run in `out`; returns the trainer at the end."""
+    out.mkdir(parents=True, exist_ok=True)
+    config_path = out / CONFIG_FILE
+    if resume:
+        if not (out / CHECKPOINT_FILE).is_file():
+            raise TrainingError(f"nothing to resume in {out}: no {CHECKPOINT_FILE}")
+    elif (out / CHECKPOINT_FILE).is_file():
+        raise TrainingError(f"{out} already holds a run; pass --resume or choose a new --out")
+    _atomic_write_text(config_path, json.dumps(config.to_dict(), indent=2) + "\n")
+    trainer = Trainer(config, out)
+    if resume:
+        trainer.load_checkpoint()
+    bar = tqdm(
+        total=trainer.total_episodes,
+        initial=trainer.next_episode,
+        disable=not progress,
+        desc=f"train {config.condition}",
+        unit="episode",
+        file=sys.stderr,
+    )
+    while trainer.next_episode < trainer.total_episodes:
+        row = trainer.run_episode()
+        trainer.save_checkpoint()
+        bar.update(1)
+        bar.set_postfix(
+            kind=row["controller"],
+            distance=f"{row['distance_m']:.2f}",
+            fell=row["fell"],
+            heldout=f"{row['heldout_loss']:.3g}",
+        )
+        if trainer.next_episode % 5 == 0 or trainer.next_episode == trainer.total_episodes:
+            trainer.plot_learning_curve()
+    bar.close()
+    if resume and trainer.next_episode >= trainer.total_episodes:
+        # A run resumed with fewer or as many episodes as it has: record that as its end.
+        trainer.save_checkpoint()
+    trainer.plot_learning_curve()
+    return trainer
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--condition", default="default", help="the scenario to train in")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        help=f"MPC episodes (default {DEFAULT_EPISODES}; with --resume: extends the run to this)",
+    )
+    parser.add_argument("--random-episodes", type=int, default=20)
+    parser.add_argument("--episode-duration", type=float, default=10.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--planner", default="cem", help=", ".join(PLANNER_BUDGETS))
+    parser.add_argument(
+        "--unconstrained",
+        action="store_true",
+        help="sample uniformly in the action box (the paper's ablation)",
+    )
+    parser.add_argument(
+        "--reward",
+        type=json.loads,
+        default=None,
+        help="reward weights and scales as JSON, e.g. '{\"velocity_scale\": 0.35}'",
+    )
+    parser.add_argument(
+        "--action-half-range",
+        type=float,
+        nargs=3,
+        metavar=("HIP_ROLL", "HIP_PITCH", "KNEE"),
+        default=None,
+        help="joint-target box around the nominal pose, rad (default: the authors' "
+        f"{' '.join(map(str, robot.ACTION_HALF_RANGE))})",
+    )
+    parser.add_argument(
+        "--three-leg-stance",
+        action="store_true",
+        help="centre the action box on the stance that maximises the support margin "
+        "without the condition's amputated lower leg (python -m drake_metaloco.stance)",
+    )
+    parser.add_argument(
+        "--init-from",
+        metavar="EXPERT",
+        help="fine-tune: start from this expert's weights (a shipped name or a directory)",
+    )
+    parser.add_argument(
+        "--init-data", action="store_true", help="with --init-from: start from its dataset too"
+    )
+    parser.add_argument("--epochs", type=int, default=5, help="epochs after each episode")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    set_torch_threads(args.threads)
+    try:
+        if args.resume and (args.out / CONFIG_FILE).is_file():
+            config = TrainingConfig.from_dict(json.loads((args.out / CONFIG_FILE).read_text()))
+            if args.episodes is not None:  # extends (or shortens) the run
+                config.episodes = args.episodes
+        else:
+            args.episodes = DEFAULT_EPISODES if args.episodes is None else args.episodes
+            if args.episodes < 0 or args.random_episodes < 1:
+                raise TrainingError("need --episodes >= 0 and --random-episodes >= 1")
+            scenario = load_scenario(args.condition)  # validates the name
+            if args.init_data and args.init_from is None:
+                raise TrainingError("--init-data needs --init-from")
+            config = TrainingConfig(
+                condition=args.condition,
+                episodes=args.episodes,
+                random_episodes=args.random_episodes,
+                episode_duration_s=args.episode_duration,
+                seed=args.seed,
+                epochs_per_episode=args.epochs,
+                mpc=default_mpc_config(
+                    args.planner,
+                    constrained=not args.unconstrained,
+                    reward_options=args.reward,
+                    action_half_range=args.action_half_range,
+                    nominal_joint_positions=(
+                        _three_leg_stance(scenario) if args.three_leg_stance else None
+                    ),
+                ),
+                init_from=args.init_from,
+                init_data=args.init_data,
+            )
+        trainer = train(config, args.out, resume=args.resume)
+    except (TrainingError, ScenarioError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    mpc_rows = [row for row in trainer.rows if row["controller"] == "mpc"][-10:]
+    print(
+        f"{trainer.next_episode} episodes in {trainer.elapsed_s / 60:.1f} min; expert in {args.out}"
+    )
+    if mpc_rows:
+        print(
+            f"last {len(mpc_rows)} MPC episodes: distance "
+            f"{np.mean([r['distance_m'] for r in mpc_rows]):.2f} m, "
+            f"{sum(bool(r['fell']) for r in mpc_rows)} falls"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
