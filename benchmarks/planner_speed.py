@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
-from drake_metaloco.learning.planning.planners import make_planner
+from drake_metaloco.learning.planning import make_planner
 from drake_metaloco.learning.planning.reward import SPOTMICRO_STATE_DIM, WalkingReward
 from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 

@@ -21,12 +21,7 @@ from drake_metaloco.learning.meta.adaptation import (
     load_parameters_into,
     working_copy,
 )
-from drake_metaloco.learning.meta.reptile import (
-    MetaModel,
-    ReptileConfig,
-    meta_step_size,
-    meta_train,
-)
+from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_step_size, meta_train
 from drake_metaloco.learning.models.forward_model import (
     FoldedForwardModel,
     ForwardModel,
@@ -34,16 +29,16 @@ from drake_metaloco.learning.models.forward_model import (
     evaluate_forward_model,
     fit_forward_model,
 )
+from drake_metaloco.learning.models.meta_model import MetaModel
+from drake_metaloco.learning.planning import PLANNERS, ICEMPlanner, make_planner
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.planning.planners import (
-    PLANNERS,
     CrossEntropyPlanner,
     DynamicsModel,
     MPPIPlanner,
     Planner,
     RandomShootingPlanner,
     StepReward,
-    make_planner,
     rollout_returns,
 )
 from drake_metaloco.learning.planning.reward import (
@@ -76,6 +71,7 @@ __all__ = [
     "FoldedForwardModel",
     "ForwardModel",
     "ForwardModelConfig",
+    "ICEMPlanner",
     "MPPIPlanner",
     "Planner",
     "RandomShootingPlanner",

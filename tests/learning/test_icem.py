@@ -10,7 +10,7 @@ from test_sampling import POSITION_TOLERANCE, limit_violations, viable_problems
 
 from drake_metaloco.learning import CrossEntropyPlanner, WalkingReward
 from drake_metaloco.learning.planning.colored_noise import colored_noise
-from drake_metaloco.learning.planning.planners import ICEMPlanner
+from drake_metaloco.learning.planning.icem import ICEMPlanner
 
 
 @pytest.mark.parametrize("beta", [0.0, 1.0, 2.0])

@@ -7,17 +7,16 @@ import pytest
 import torch
 
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
-from drake_metaloco.learning.meta.reptile import (
-    InnerOptimizer,
-    MetaModel,
-    ReptileConfig,
-    meta_step_size,
-    meta_train,
+from drake_metaloco.learning.meta.inner_optimizer import InnerOptimizer
+from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_step_size, meta_train
+from drake_metaloco.learning.models.forward_model import (
+    ForwardModel,
+    ForwardModelConfig,
     normalized_inputs,
     normalized_mlp,
     with_latent,
 )
-from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
+from drake_metaloco.learning.models.meta_model import MetaModel
 
 DT = 0.1
 THETAS = (-1.0, -1.0 / 3.0, 1.0 / 3.0, 1.0)
@@ -367,7 +366,10 @@ def test_mismatched_inputs_are_refused():
 
 
 def test_condition_loss_weights_are_inverse_squared_spreads_with_a_floor():
-    from drake_metaloco.learning.meta.reptile import MIN_CONDITION_SPREAD, condition_loss_weights
+    from drake_metaloco.learning.meta.condition_tasks import (
+        MIN_CONDITION_SPREAD,
+        condition_loss_weights,
+    )
 
     targets = torch.randn(5000, 3, generator=torch.Generator().manual_seed(0))
     targets *= torch.tensor([1.0, 0.5, 0.01])

@@ -35,7 +35,7 @@ from drake_metaloco.blocks.controllers.mpc import MpcController
 from drake_metaloco.blocks.controllers.registry import resolve_learned, shipped_learned
 from drake_metaloco.blocks.observation import OBSERVATION_SIZE
 from drake_metaloco.learning.meta.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
-from drake_metaloco.learning.meta.reptile import MetaModel
+from drake_metaloco.learning.models.meta_model import MetaModel
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, joint_angles_or_none
 
 META_MODEL_FILE = "meta_model.pt"

@@ -29,15 +29,14 @@ import torch
 import torch.nn.functional as functional
 from torch import Tensor
 
-from drake_metaloco.learning.meta.reptile import (
-    InnerOptimizer,
-    InnerOptimizerName,
-    MetaModel,
+from drake_metaloco.learning.meta.inner_optimizer import InnerOptimizer, InnerOptimizerName
+from drake_metaloco.learning.models.forward_model import (
+    ForwardModel,
     normalized_inputs,
     normalized_mlp,
     with_latent,
 )
-from drake_metaloco.learning.models.forward_model import ForwardModel
+from drake_metaloco.learning.models.meta_model import MetaModel
 
 ArrayLike = np.ndarray | Tensor
 

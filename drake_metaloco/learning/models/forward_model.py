@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import os
-import zipfile
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -28,6 +28,7 @@ import torch.nn.functional as functional
 from torch import Tensor, nn
 
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
+from drake_metaloco.learning.models.file_format import load_tagged, save_tagged
 
 #: Tag and version of the file written by ``ForwardModel.save``.
 MODEL_FILE_FORMAT = "drake_metaloco.forward_model"
@@ -143,13 +144,7 @@ class ForwardModel(nn.Module):
             inputs = torch.cat((inputs, latent), dim=-1)
         elif latent is not None:
             raise ValueError("this model has no latent input (latent_dim = 0)")
-        hidden = inputs
-        last = len(self.layers) - 1
-        for index, layer in enumerate(self.layers):
-            hidden = functional.linear(hidden, layer.weight, layer.bias)
-            if index < last:
-                hidden = torch.relu_(hidden)
-        return hidden
+        return normalized_mlp(list(self.parameters()), inputs)
 
     def forward(self, state: Tensor, action: Tensor, latent: Tensor | None = None) -> Tensor:
         """The predicted next state s + Δs, in the state's own units."""
@@ -187,19 +182,11 @@ class ForwardModel(nn.Module):
         with ``torch.load(weights_only=True)``.
         """
         metadata = dict(self.metadata if metadata is None else metadata)
-        _check_plain(metadata, "metadata")
         config = asdict(self.config)
         config["hidden_sizes"] = list(config["hidden_sizes"])
-        torch.save(
-            {
-                "format": MODEL_FILE_FORMAT,
-                "format_version": MODEL_FILE_VERSION,
-                "config": config,
-                "state_dict": {name: value.cpu() for name, value in self.state_dict().items()},
-                "metadata": metadata,
-            },
-            path,
-        )
+        state_dict = {name: value.cpu() for name, value in self.state_dict().items()}
+        contents = {"config": config, "state_dict": state_dict, "metadata": metadata}
+        save_tagged(path, MODEL_FILE_FORMAT, MODEL_FILE_VERSION, contents)
 
     @classmethod
     def load(
@@ -217,22 +204,7 @@ class ForwardModel(nn.Module):
         for an unreadable or corrupted file, another format or version, or weights whose
         shapes do not match.
         """
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"no forward-model file at {path}")
-        try:
-            contents = torch.load(path, map_location="cpu", weights_only=True)
-        except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile) as error:
-            raise ValueError(f"{path}: not a readable forward-model file ({error})") from error
-        except Exception as error:  # the unpickler raises many kinds on corrupted data
-            raise ValueError(f"{path}: not a readable forward-model file ({error!r})") from error
-        if not isinstance(contents, dict) or contents.get("format") != MODEL_FILE_FORMAT:
-            raise ValueError(f"{path}: not a forward-model file (no '{MODEL_FILE_FORMAT}' tag)")
-        version = contents.get("format_version")
-        if version != MODEL_FILE_VERSION:
-            raise ValueError(
-                f"{path}: forward-model format version {version}, this code reads "
-                f"{MODEL_FILE_VERSION}"
-            )
+        contents = load_tagged(path, MODEL_FILE_FORMAT, MODEL_FILE_VERSION, "forward-model")
         try:
             config = ForwardModelConfig(**contents["config"])
         except (KeyError, TypeError, ValueError) as error:
@@ -408,18 +380,27 @@ def evaluate_forward_model(
     return total / (states.shape[0] * states.shape[1])
 
 
-def _check_plain(value: Any, where: str) -> None:
-    """Raise TypeError unless ``value`` is built from plain, safely loadable types."""
-    if value is None or isinstance(value, str | bool | int | float):
-        return
-    if isinstance(value, list | tuple):
-        for index, item in enumerate(value):
-            _check_plain(item, f"{where}[{index}]")
-        return
-    if isinstance(value, dict):
-        for key, item in value.items():
-            if not isinstance(key, str):
-                raise TypeError(f"{where} has a non-str key {key!r}")
-            _check_plain(item, f"{where}[{key!r}]")
-        return
-    raise TypeError(f"{where} is a {type(value).__name__}; only plain values can be saved")
+def normalized_mlp(weights: Sequence[Tensor], inputs: Tensor) -> Tensor:
+    """The forward model's network on z-scored inputs (latent appended), as tensors.
+
+    ``weights`` is [W_0, b_0, W_1, b_1, ...] in ``ForwardModel.parameters()`` order; this
+    is ``ForwardModel.predict_normalized_delta`` after its input normalisation, so that
+    working copies of the weights can be evaluated and differentiated without a module.
+    """
+    hidden = inputs
+    last = len(weights) // 2 - 1
+    for index in range(last + 1):
+        hidden = functional.linear(hidden, weights[2 * index], weights[2 * index + 1])
+        if index < last:
+            hidden = torch.relu(hidden)
+    return hidden
+
+
+def normalized_inputs(model: ForwardModel, states: Tensor, actions: Tensor) -> Tensor:
+    """The z-scored (state, action) rows the network sees before the latent is appended."""
+    return (torch.cat((states, actions), dim=-1) - model.input_mean) / model.input_std
+
+
+def with_latent(inputs: Tensor, latent: Tensor) -> Tensor:
+    """``inputs`` (..., D) with ``latent`` (L,) or (..., L) appended to every row."""
+    return torch.cat((inputs, latent.expand(*inputs.shape[:-1], latent.shape[-1])), dim=-1)

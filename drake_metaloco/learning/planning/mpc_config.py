@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from drake_metaloco.learning.planning.planners import Planner, make_planner
+from drake_metaloco.learning.planning import make_planner
+from drake_metaloco.learning.planning.planners import Planner
 from drake_metaloco.learning.planning.reward import StateIndices, WalkingReward
 from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 
