@@ -13,7 +13,7 @@ import dataclasses
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
-from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from drake_metaloco import robot
 from drake_metaloco.blocks.command import VelocityCommandSource
@@ -134,8 +134,9 @@ def MakeScenarioDiagram(
                 MotorFault(plant, fault.joint, fault.angle_rad, fault.start_s, fault.end_s),
             )
         )
+    amputation_systems = []
     for amputation in scenario.amputations:
-        context_perturbations.append(
+        amputation_systems.append(
             builder.AddNamedSystem(
                 f"amputation_{amputation.leg}",
                 Amputation(
@@ -148,6 +149,10 @@ def MakeScenarioDiagram(
                 ),
             )
         )
+    context_perturbations.extend(amputation_systems)
+
+    if controller.HasInputPort("amputated"):  # an expert told of the loss
+        _ConnectAmputated(builder, controller, amputation_systems)
 
     visualizer = None
     if meshcat is not None:
@@ -170,3 +175,16 @@ def MakeScenarioDiagram(
         visualizer=visualizer,
         meshcat=meshcat,
     )
+
+
+def _ConnectAmputated(builder: DiagramBuilder, controller: System, amputations: list) -> None:
+    """Feeds the scenario's amputation flag to the controller (0 without an amputation)."""
+    if len(amputations) > 1:
+        raise ValueError("a controller told of the loss needs at most one amputation")
+    if amputations:
+        builder.Connect(
+            amputations[0].GetOutputPort("amputated"), controller.GetInputPort("amputated")
+        )
+        return
+    never = builder.AddNamedSystem("no_amputation", ConstantVectorSource([0.0]))
+    builder.Connect(never.get_output_port(), controller.GetInputPort("amputated"))

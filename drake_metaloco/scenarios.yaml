@@ -48,6 +48,16 @@ amputation_rear_left:
   amputations:
     - {leg: rear_left, start_s: 0.0}
 
+leg_loss_front_right:
+  description: "The front-right lower leg lost at a random moment of the walk (1-7 s, by seed)."
+  amputations:
+    - {leg: front_right, random_start_s: [1.0, 7.0]}
+
+leg_loss_rear_left:
+  description: "The rear-left lower leg lost at a random moment of the walk (1-7 s, by seed)."
+  amputations:
+    - {leg: rear_left, random_start_s: [1.0, 7.0]}
+
 decreasing_friction:
   description: "Friction decreasing linearly from 0.8 to 0.1 over 10 s."
   friction: {times_s: [0.0, 10.0], values: [0.8, 0.1]}

@@ -165,3 +165,33 @@ def test_an_amputated_lower_leg_never_touches_the_ground_after_its_start(leg, st
     assert not any(touches for time, touches in touching if time > start_s)
     if start_s > 0:
         assert any(touches for time, touches in touching if time < start_s)
+
+
+def test_an_expert_told_of_the_loss_plans_in_the_stance_box_from_the_loss_on():
+    from drake_metaloco.blocks.controllers.mpc import MpcController
+    from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
+    from drake_metaloco.programs.train import default_mpc_config
+    from drake_metaloco.scenario import AmputationConfig
+
+    stance = tuple(float(v) for v in optimize_three_leg_stance("front_right").joint_positions)
+    config = default_mpc_config("cem", stance_after_loss=stance)
+    config.planner_options = {"population": 8, "iterations": 1, "horizon": 2}
+    model = ForwardModel(ForwardModelConfig(state_dim=34, action_dim=robot.NUM_JOINTS))
+    model.set_normalization(
+        (np.zeros((2, 34)), np.zeros((2, 12)), np.ones((2, 34))), overwrite=True
+    )
+    scenario = load_scenario("default")
+    scenario.amputations = [AmputationConfig(leg="front_right", start_s=0.3)]
+    log = EpisodeRunner(MakeScenarioDiagram(scenario, MpcController(model, config))).run(
+        duration_s=0.6, stop_on_fall=False
+    )
+    nominal_box = robot.action_limits(None, None)
+    stance_box = robot.action_limits(None, stance)
+    times = log.times_s[: len(log.actions)]
+    before, after = log.actions[times < 0.29], log.actions[times > 0.45]
+
+    def inside(actions, box):
+        return bool(np.all(actions >= box[0] - 1e-6) and np.all(actions <= box[1] + 1e-6))
+
+    assert inside(before, nominal_box) and not inside(before, stance_box)
+    assert inside(after, stance_box)

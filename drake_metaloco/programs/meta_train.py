@@ -91,7 +91,9 @@ def expert_conditions(
     conditions = []
     for name, dataset, directory in zip(experts, datasets, directories, strict=True):
         _, mpc_config = load_expert(directory)
-        center = mpc_config.nominal_joint_positions
+        # An expert told of a loss plans in its stance once the leg is gone: so does its
+        # condition here, whose data are mostly after the loss.
+        center = mpc_config.stance_after_loss or mpc_config.nominal_joint_positions
         if not mirror:
             conditions.append(Condition(name, dataset, center))
             continue
@@ -131,6 +133,8 @@ def run_meta_training(
     datasets, directories = load_expert_datasets(experts)
     conditions = expert_conditions(experts, datasets, directories, mirror)
     _, mpc_config = load_expert(directories[0])  # the planner the experts walked with
+    # Boxes come from the conditions' centres, not from an expert's loss signal.
+    mpc_config = dataclasses.replace(mpc_config, stance_after_loss=None)
     if planner_options:
         mpc_config = _with_planner_options(mpc_config, planner_options)
     adaptation = adaptation or AdaptationConfig()

@@ -126,6 +126,7 @@ def default_mpc_config(
     reward_options: dict[str, Any] | None = None,
     action_half_range: Sequence[float] | None = None,
     nominal_joint_positions: Sequence[float] | None = None,
+    stance_after_loss: Sequence[float] | None = None,
 ) -> MpcConfig:
     """The MPC that training uses unless told otherwise (see the README for why)."""
     if planner not in PLANNER_BUDGETS:
@@ -139,6 +140,7 @@ def default_mpc_config(
                 "constrained": constrained,
                 "action_half_range": action_half_range,
                 "nominal_joint_positions": nominal_joint_positions,
+                "stance_after_loss": stance_after_loss,
             }
         )
     except ValueError as error:
@@ -408,6 +410,8 @@ class Trainer:
             flags["--action-half-range"] = " ".join(map(str, self.config.mpc.action_half_range))
         if self.config.mpc.nominal_joint_positions is not None:
             flags["--three-leg-stance"] = ""
+        if self.config.mpc.stance_after_loss is not None:
+            flags["--three-leg-stance"] = "after-loss"
         if self.config.init_from is not None:
             flags["--init-from"] = self.config.init_from
         if self.config.init_data:
@@ -541,9 +545,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--three-leg-stance",
-        action="store_true",
+        nargs="?",
+        const="always",
+        choices=("always", "after-loss"),
         help="centre the action box on the stance that maximises the support margin "
-        "without the condition's amputated lower leg (python -m drake_metaloco.stance)",
+        "without the condition's amputated lower leg (python -m drake_metaloco.stance): "
+        "always, or after-loss (the nominal pose until the leg is lost, told by the "
+        "scenario's amputation block)",
     )
     parser.add_argument(
         "--init-from",
@@ -588,7 +596,12 @@ def main(argv: list[str] | None = None) -> int:
                     reward_options=args.reward,
                     action_half_range=args.action_half_range,
                     nominal_joint_positions=(
-                        _three_leg_stance(scenario) if args.three_leg_stance else None
+                        _three_leg_stance(scenario) if args.three_leg_stance == "always" else None
+                    ),
+                    stance_after_loss=(
+                        _three_leg_stance(scenario)
+                        if args.three_leg_stance == "after-loss"
+                        else None
                     ),
                 ),
                 init_from=args.init_from,

@@ -43,6 +43,10 @@ class MpcController(JointTargetController):
     `AdaptationResult` from the meta-adapter): every step it plans with those weights and
     that condition latent.
 
+    With `config.stance_after_loss` it has an input port `amputated` (1 once the
+    scenario's lower leg is lost, as the Amputation block outputs): it plans in the box
+    around that stance from then on, in the nominal one before.
+
     Args:
         model: the forward model (its weights may change between episodes, e.g. while
             training; the planner always uses the current ones). For an adaptive MPC, θ*.
@@ -95,6 +99,15 @@ class MpcController(JointTargetController):
                 if center not in by_center:
                     by_center[center] = self._make_planner(center)
                 self._condition_planners.append(by_center[center])
+        self._stance_planner = None
+        if config.stance_after_loss is not None:
+            if adaptive:
+                raise ValueError(
+                    "stance_after_loss is for an expert; a meta-controller's "
+                    "condition centres come from its conditions"
+                )
+            self._stance_planner = self._make_planner(config.stance_after_loss)
+            self._amputated_port = self.DeclareVectorInputPort("amputated", 1)
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make(None))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
 
@@ -140,6 +153,8 @@ class MpcController(JointTargetController):
             latent = adapted.latent.to(self._device)
             if self._condition_planners:
                 planner = self._condition_planners[adapted.condition_index]
+        if self._stance_planner is not None and self._amputated_port.Eval(context)[0] > 0.5:
+            planner = self._stance_planner
         planner.generator.manual_seed(self.seed(context) * 1_000_003 + self.step_index(context))
         planner.warm_start = context.get_abstract_state(self._warm_start_index).get_value()
         action = planner.plan(

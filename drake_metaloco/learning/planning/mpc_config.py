@@ -43,6 +43,10 @@ class MpcConfig:
     # Centre of that box, 12 joint angles in the robot's joint order; None is the
     # four-legged nominal pose. A three-legged stance (`drake_metaloco.programs.stance`) goes here.
     nominal_joint_positions: tuple[float, ...] | None = None
+    # The box centre once the scenario's lower leg is lost (a three-legged stance), for an
+    # expert that is told of the loss (the MPC block's `amputated` input): it walks in
+    # the nominal pose until then. None: one box throughout.
+    stance_after_loss: tuple[float, ...] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -63,6 +67,9 @@ class MpcConfig:
             values["action_half_range"] = half_range
         values["nominal_joint_positions"] = joint_angles_or_none(
             values.get("nominal_joint_positions"), "nominal_joint_positions"
+        )
+        values["stance_after_loss"] = joint_angles_or_none(
+            values.get("stance_after_loss"), "stance_after_loss"
         )
         return cls(**values)
 
