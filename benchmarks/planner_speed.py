@@ -21,9 +21,11 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from drake_metaloco.blocks.observation import OBSERVATION_SIZE as SPOTMICRO_STATE_DIM
+from drake_metaloco.blocks.observation import REWARD_INDICES
 from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
 from drake_metaloco.learning.planning import make_planner
-from drake_metaloco.learning.planning.reward import SPOTMICRO_STATE_DIM, WalkingReward
+from drake_metaloco.learning.planning.reward import WalkingReward
 from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 
 ACTION_DIM = 12
@@ -48,7 +50,7 @@ def measure(threads: int, repeats: int) -> list[dict[str, float | str | int]]:
         *[module for layer in model.layers for module in (layer, torch.nn.ReLU())][:-1]
     )
     sampler = ConstrainedActionSampler(LOWER, UPPER)
-    reward = WalkingReward()
+    reward = WalkingReward(REWARD_INDICES)
     state = torch.zeros(SPOTMICRO_STATE_DIM)
     state[reward.indices.height] = reward.height_target
     history = sampler.hold_history((LOWER + UPPER) / 2)

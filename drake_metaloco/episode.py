@@ -8,7 +8,6 @@ transition (s, a, s′) the learning uses.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 
 import numpy as np
@@ -18,8 +17,8 @@ from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
 from drake_metaloco.blocks.observation import FORWARD_VELOCITY, PITCH, ROLL
 from drake_metaloco.diagram import ScenarioDiagram
+from drake_metaloco.learning.planning.reward import FALL_TILT
 
-FALL_ANGLE_RAD = math.pi / 4
 # Beyond this base speed the state is not a robot's any more but a numerical blow-up:
 # 100 times the commanded 0.5 m/s, and more than a fall from 100 m reaches.
 DIVERGENCE_SPEED_MPS = 50.0
@@ -59,7 +58,7 @@ class EpisodeLog:
 
 
 def has_fallen(observation: np.ndarray) -> bool:
-    return abs(observation[ROLL]) > FALL_ANGLE_RAD or abs(observation[PITCH]) > FALL_ANGLE_RAD
+    return abs(observation[ROLL]) > FALL_TILT or abs(observation[PITCH]) > FALL_TILT
 
 
 class EpisodeRunner:

@@ -56,6 +56,9 @@ GEAR_RATIO = 200.0
 # authors' (0, 0.6, -1.0) stands 0.22 m high; this pose puts each foot under its hip
 # at about 0.18 m.
 NOMINAL_LEG_POSE = (0.0, 0.9, -1.6)
+# The base height the walking reward targets (the experts' `height_target`), just
+# below the nominal pose's standing height, `standing_base_height()` = 0.178 m.
+WALKING_BASE_HEIGHT_M = 0.175
 # Action box per leg, nominal ± (0.1, 0.2, 0.2) rad as in the authors' code.
 ACTION_HALF_RANGE = (0.1, 0.2, 0.2)
 

@@ -67,6 +67,20 @@ def test_observation_layout_and_values():
     assert observation.height == pytest.approx(0.18)
 
 
+def test_the_reward_reads_its_quantities_where_the_observation_puts_them():
+    from drake_metaloco.blocks.observation import REWARD_INDICES
+
+    rpy = RollPitchYaw(0.1, -0.2, 0.3)
+    q_base = np.concatenate([rpy.ToQuaternion().wxyz(), [0.0, 0.0, 0.17]])
+    yaw = 0.3
+    v_base = np.concatenate([[0.0, 0.0, 0.0], [0.4 * math.cos(yaw), 0.4 * math.sin(yaw), 0.0]])
+    state = observation_from_state(q_base, v_base, np.zeros(12), np.zeros(12))
+    read = {name: state[getattr(REWARD_INDICES, name)] for name in ("roll", "pitch", "yaw")}
+    assert read == pytest.approx({"roll": 0.1, "pitch": -0.2, "yaw": 0.3})
+    assert state[REWARD_INDICES.forward_velocity] == pytest.approx(0.4)
+    assert state[REWARD_INDICES.height] == pytest.approx(0.17)
+
+
 def test_push_schedule_adds_overlapping_forces_in_time():
     pushes = BaseForceSchedule(
         BodyIndex(1),

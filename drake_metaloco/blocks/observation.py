@@ -27,6 +27,7 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from drake_metaloco import robot
 from drake_metaloco.learning.mirror import Mirror
+from drake_metaloco.learning.planning.reward import StateIndices
 
 OBSERVATION_NAMES: tuple[str, ...] = (
     tuple(f"{name}_q" for name in robot.JOINT_NAMES)
@@ -39,6 +40,8 @@ OBSERVATION_SIZE = len(OBSERVATION_NAMES)
 JOINT_POSITION_SLICE = slice(0, robot.NUM_JOINTS)
 JOINT_VELOCITY_SLICE = slice(robot.NUM_JOINTS, 2 * robot.NUM_JOINTS)
 ROLL, PITCH, YAW = (OBSERVATION_NAMES.index(name) for name in ("roll", "pitch", "yaw"))
+#: Where the walking reward reads its quantities in this layout.
+REWARD_INDICES = StateIndices.from_names(OBSERVATION_NAMES)
 FORWARD_VELOCITY = OBSERVATION_NAMES.index("forward_velocity")
 HEIGHT = OBSERVATION_NAMES.index("height")
 

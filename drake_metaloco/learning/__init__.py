@@ -43,7 +43,6 @@ from drake_metaloco.learning.planning.planners import (
 )
 from drake_metaloco.learning.planning.reward import (
     FALL_TILT,
-    SPOTMICRO_STATE_DIM,
     StateIndices,
     WalkingReward,
     fallen,
@@ -64,7 +63,6 @@ __all__ = [
     "working_copy",
     "FALL_TILT",
     "PLANNERS",
-    "SPOTMICRO_STATE_DIM",
     "ConstrainedActionSampler",
     "CrossEntropyPlanner",
     "DynamicsModel",

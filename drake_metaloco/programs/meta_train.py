@@ -33,6 +33,7 @@ from drake_metaloco.blocks.controllers.mpc import (
     resolve_expert,
     shipped_experts,
 )
+from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
 from drake_metaloco.learning.dataset import TransitionDataset
 from drake_metaloco.learning.meta.adaptation import AdaptationConfig
 from drake_metaloco.learning.meta.reptile import FitDecay, ReptileConfig, meta_train
@@ -249,7 +250,6 @@ def run_pooled_training(
     """One forward model, no latents, trained on every expert's data pooled: an expert of
     all conditions, the baseline that tells how much of the meta row is data. Written as
     an expert (`model.pt`, `expert.json`), usable as `--controller expert:DIR`."""
-    from drake_metaloco.blocks.observation import OBSERVATION_SIZE
     from drake_metaloco.learning.models.forward_model import fit_forward_model
 
     if len(set(experts)) != len(experts) or not experts:
@@ -316,9 +316,10 @@ def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> Mpc
     try:
         merged = MpcConfig.from_dict(settings)
         make_mpc_planner(
-            ForwardModel(ForwardModelConfig(state_dim=34, action_dim=robot.NUM_JOINTS)),
+            ForwardModel(ForwardModelConfig(OBSERVATION_SIZE, robot.NUM_JOINTS)),
             merged,
             *robot.action_limits(merged.action_half_range, merged.nominal_joint_positions),
+            indices=REWARD_INDICES,
         )
     except (TypeError, ValueError) as error:
         raise MetaTrainingError(f"invalid --planner-options {options}: {error}") from None

@@ -34,7 +34,7 @@ from drake_metaloco import robot
 # (hip roll, hip pitch, knee): 1.5× the action box. Wider (0.4, 0.6, 0.6) gains margin
 # (98 against 61 mm without the front-right leg) with the legs splayed near full stretch.
 DEFAULT_SEARCH_HALF_RANGE = (0.15, 0.3, 0.3)
-DEFAULT_BASE_HEIGHT_M = 0.175  # the reward's height target
+DEFAULT_BASE_HEIGHT_M = robot.WALKING_BASE_HEIGHT_M
 # The foot sphere's centre in the lower-leg frame (models/spotmicro.sdf).
 _FOOT_CENTER_IN_LOWER_LEG = np.array([0.0, 0.0, -robot.LOWER_LEG_LENGTH])
 _AMPUTATED_MASS_KG = 1e-5  # as the Amputation block leaves it

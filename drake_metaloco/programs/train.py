@@ -39,7 +39,7 @@ from drake_metaloco.blocks.controllers.mpc import (
     resolve_expert,
 )
 from drake_metaloco.blocks.controllers.simple import RandomController
-from drake_metaloco.blocks.observation import OBSERVATION_SIZE
+from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeLog, EpisodeRunner, episode_metrics
 from drake_metaloco.learning.dataset import TransitionDataset
@@ -116,7 +116,7 @@ class TrainingConfig:
         return cls(**values)
 
 
-DEFAULT_REWARD_OPTIONS = {"height_target": 0.175}  # this model's standing height
+DEFAULT_REWARD_OPTIONS = {"height_target": robot.WALKING_BASE_HEIGHT_M}
 
 
 def default_mpc_config(
@@ -156,7 +156,7 @@ def default_mpc_config(
             f"unknown --reward options {', '.join(unknown)}; valid: {', '.join(valid)}"
         )
     try:
-        make_reward(config)
+        make_reward(config, REWARD_INDICES)
     except (TypeError, ValueError) as error:
         raise TrainingError(f"invalid --reward options: {error}") from None
     return config
@@ -187,7 +187,7 @@ def git_commit() -> str:
 
 def episode_reward(log: EpisodeLog, reward_config: MpcConfig) -> float:
     """The MPC's own reward summed over the episode's visited states."""
-    reward = make_reward(reward_config)
+    reward = make_reward(reward_config, REWARD_INDICES)
     states = torch.as_tensor(log.observations[1:], dtype=torch.float32)
     commands = torch.as_tensor(log.commands, dtype=torch.float32)
     return float(reward(states, commands).sum()) if len(states) else 0.0

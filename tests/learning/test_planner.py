@@ -31,6 +31,9 @@ VELOCITY_ONLY = WalkingReward(
     pitch_weight=0.0,
     yaw_weight=0.0,
 )
+# A 34-entry state with the reward's quantities where the robot's observation has them.
+SPOTMICRO_LIKE = StateIndices(forward_velocity=30, height=33, roll=24, pitch=25, yaw=26)
+SPOTMICRO_REWARD = WalkingReward(SPOTMICRO_LIKE)
 ONE_PER_STEP = WalkingReward(
     indices=TOY_INDICES, velocity_weight=0.0, height_weight=0.0, roll_weight=0.0, pitch_weight=0.0
 )
@@ -194,7 +197,7 @@ def test_planned_actions_obey_the_limits_with_a_forward_model(name):
         "icem": {"population": 20},
     }
     planner = make_planner(
-        name, model=model, reward=WalkingReward(), sampler=sampler, horizon=4,
+        name, model=model, reward=SPOTMICRO_REWARD, sampler=sampler, horizon=4,
         **sizes.get(name, {"num_sequences": 40}),
     )  # fmt: skip
     actions = [history[i] for i in range(3)]
@@ -216,14 +219,14 @@ def test_folded_roll_outs_match_the_plain_model():
     model, sampler, state, history = spotmicro_problem()
     sequences = sampler.sample(history, 30, 6, torch.Generator().manual_seed(0))
     with torch.inference_mode():
-        folded = rollout_returns(model, WalkingReward(), state, sequences, 0.5)
-        plain = rollout_returns(lambda s, a: model(s, a), WalkingReward(), state, sequences, 0.5)
+        folded = rollout_returns(model, SPOTMICRO_REWARD, state, sequences, 0.5)
+        plain = rollout_returns(lambda s, a: model(s, a), SPOTMICRO_REWARD, state, sequences, 0.5)
     torch.testing.assert_close(folded, plain, atol=1e-4, rtol=1e-5)
 
 
 def test_seeds_reset_and_warm_starts():
     model, sampler, state, history = spotmicro_problem()
-    cem = CrossEntropyPlanner(model, WalkingReward(), sampler, population=20, horizon=4, seed=3)
+    cem = CrossEntropyPlanner(model, SPOTMICRO_REWARD, sampler, population=20, horizon=4, seed=3)
     first = cem.plan(state, history, 0.5)
     warm = cem.warm_start
     assert warm is not None and warm.shape == (4, 12)
@@ -241,9 +244,9 @@ def test_seeds_reset_and_warm_starts():
     with pytest.raises(ValueError, match="warm_start"):
         cem.warm_start = torch.zeros(3, 12)
         cem.plan(state, history, 0.5)
-    shooting = RandomShootingPlanner(model, WalkingReward(), sampler, num_sequences=20, horizon=4)
+    shooting = RandomShootingPlanner(model, SPOTMICRO_REWARD, sampler, num_sequences=20, horizon=4)
     assert shooting.warm_start is None
-    mppi = MPPIPlanner(model, WalkingReward(), sampler, num_sequences=20, horizon=4)
+    mppi = MPPIPlanner(model, SPOTMICRO_REWARD, sampler, num_sequences=20, horizon=4)
     mppi.plan(state, history, 0.5)
     assert mppi.warm_start.shape == (4, 12)
     assert math.isfinite(mppi.last_predicted_return)
@@ -255,7 +258,7 @@ def test_the_same_planners_run_on_cuda():
     model = model.to("cuda")
     for name in sorted(PLANNERS):
         planner = make_planner(
-            name, model=model, reward=WalkingReward(), sampler=sampler, device="cuda", horizon=4
+            name, model=model, reward=SPOTMICRO_REWARD, sampler=sampler, device="cuda", horizon=4
         )
         action = planner.plan(state, history, 0.5)
         assert action.device.type == "cuda" and action.shape == (12,)

@@ -6,33 +6,42 @@ import math
 import pytest
 import torch
 
-from drake_metaloco.learning import SPOTMICRO_STATE_DIM, StateIndices, WalkingReward, fallen
+from drake_metaloco.learning import StateIndices, WalkingReward, fallen
 
-INDICES = StateIndices.spotmicro()
+# A layout like the robot's: 24 joint entries, then roll, pitch, yaw, rates, velocities, height.
+STATE_NAMES = (
+    *[f"joint_{i}" for i in range(24)],
+    *("roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate"),
+    *("forward_velocity", "lateral_velocity", "vertical_velocity", "height"),
+)
+STATE_DIM = len(STATE_NAMES)
+INDICES = StateIndices.from_names(STATE_NAMES)
 
 
 def upright_state(forward_velocity=0.5, height=0.1855) -> torch.Tensor:
-    state = torch.zeros(SPOTMICRO_STATE_DIM)
+    state = torch.zeros(STATE_DIM)
     state[INDICES.forward_velocity] = forward_velocity
     state[INDICES.height] = height
     return state
 
 
-def test_spotmicro_layout():
+def test_indices_from_names():
     expected = StateIndices(forward_velocity=30, height=33, roll=24, pitch=25, yaw=26)
     assert expected == INDICES
-    assert INDICES.max_index() < SPOTMICRO_STATE_DIM
+    assert INDICES.max_index() < STATE_DIM
+    with pytest.raises(ValueError, match="height"):
+        StateIndices.from_names(STATE_NAMES[:-1])
 
 
 def test_a_state_on_every_target_earns_the_sum_of_the_weights():
-    reward = WalkingReward()
+    reward = WalkingReward(INDICES)
     assert reward.max_reward == pytest.approx(1 + 1 + 3 + 3 + 1)
     assert float(reward(upright_state(), 0.5)) == pytest.approx(reward.max_reward)
 
 
 def test_the_authors_reward_is_the_special_case_with_unit_weights_and_scales():
-    authors = WalkingReward(roll_weight=1.0, pitch_weight=1.0, height_scale=1.0)
-    states = torch.randn(7, 4, SPOTMICRO_STATE_DIM, generator=torch.Generator().manual_seed(0))
+    authors = WalkingReward(INDICES, roll_weight=1.0, pitch_weight=1.0, height_scale=1.0)
+    states = torch.randn(7, 4, STATE_DIM, generator=torch.Generator().manual_seed(0))
     by_hand = (
         torch.exp(-((states[..., 30] - 0.5) ** 2))
         + torch.exp(-((states[..., 33] - 0.1855) ** 2))
@@ -44,13 +53,13 @@ def test_the_authors_reward_is_the_special_case_with_unit_weights_and_scales():
 
 
 def test_height_scale_makes_centimetres_matter():
-    reward = WalkingReward()
+    reward = WalkingReward(INDICES)
     low = float(reward(upright_state(height=0.1855 - 0.03), 0.5))
     assert reward.max_reward - low == pytest.approx(1 - math.exp(-1), rel=1e-4)
 
 
 def test_commanded_velocity_can_be_a_tensor_per_row_and_change_every_call():
-    reward = WalkingReward()
+    reward = WalkingReward(INDICES)
     states = upright_state(forward_velocity=0.2).expand(3, -1)
     commands = torch.tensor([0.2, 0.7, -0.3])
     values = reward(states, commands)
@@ -64,8 +73,8 @@ def test_fallen_beyond_a_quarter_turn_of_roll_or_pitch():
     states[1, INDICES.roll] = 0.8  # > pi/4
     states[2, INDICES.pitch] = -0.8
     states[3, INDICES.roll] = 0.7
-    assert fallen(states).tolist() == [False, True, True, False]
-    reward = WalkingReward()
+    assert fallen(states, INDICES).tolist() == [False, True, True, False]
+    reward = WalkingReward(INDICES)
     assert reward.fallen(states).tolist() == [False, True, True, False]
     _, upright = reward.reward_and_upright(states, 0.5)
     assert upright.tolist() == [True, False, False, True]
@@ -73,14 +82,19 @@ def test_fallen_beyond_a_quarter_turn_of_roll_or_pitch():
 
 def test_weights_are_configurable_and_validated():
     only_velocity = WalkingReward(
-        height_weight=0.0, roll_weight=0.0, pitch_weight=0.0, yaw_weight=0.0, velocity_scale=0.1
+        INDICES,
+        height_weight=0.0,
+        roll_weight=0.0,
+        pitch_weight=0.0,
+        yaw_weight=0.0,
+        velocity_scale=0.1,
     )
     assert float(only_velocity(upright_state(forward_velocity=0.4), 0.5)) == pytest.approx(
         math.exp(-1.0), rel=1e-5
     )
     with pytest.raises(ValueError, match="height_scale"):
-        WalkingReward(height_scale=0.0)
+        WalkingReward(INDICES, height_scale=0.0)
     with pytest.raises(dataclasses.FrozenInstanceError):
         only_velocity.roll_weight = 2.0  # type: ignore[misc]
     with pytest.raises(ValueError, match="entries"):
-        WalkingReward()(torch.zeros(5, 10), 0.5)
+        WalkingReward(INDICES)(torch.zeros(5, 10), 0.5)

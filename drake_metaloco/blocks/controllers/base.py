@@ -7,8 +7,8 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
 from drake_metaloco import robot
 from drake_metaloco.blocks.observation import OBSERVATION_SIZE
+from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
 
-CONTROL_PERIOD_S = 1.0 / 50.0
 HISTORY_LENGTH = 3  # the sampler draws each action from the previous three
 
 

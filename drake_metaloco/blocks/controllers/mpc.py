@@ -15,6 +15,7 @@ from pydrake.systems.framework import Context, State
 from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import JointTargetController
 from drake_metaloco.blocks.controllers.registry import resolve_learned, shipped_learned
+from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
 from drake_metaloco.learning.meta.adaptation import load_parameters_into
 from drake_metaloco.learning.models.forward_model import ForwardModel
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
@@ -68,10 +69,12 @@ class MpcController(JointTargetController):
         condition_centers: list[tuple[float, ...] | None] | None = None,
     ) -> None:
         super().__init__()
-        if model.config.state_dim != 34 or model.config.action_dim != robot.NUM_JOINTS:
+        sizes = (model.config.state_dim, model.config.action_dim)
+        if sizes != (OBSERVATION_SIZE, robot.NUM_JOINTS):
             raise ValueError(
                 f"the model maps {model.config.state_dim} states and "
-                f"{model.config.action_dim} actions; the SpotMicro needs 34 and 12"
+                f"{model.config.action_dim} actions; the SpotMicro needs "
+                f"{OBSERVATION_SIZE} and {robot.NUM_JOINTS}"
             )
         self._device = torch.device(device)
         self._config = config
@@ -116,6 +119,7 @@ class MpcController(JointTargetController):
             self._model,
             self._config,
             *robot.action_limits(self._config.action_half_range, center),
+            indices=REWARD_INDICES,
             device=self._device,
         )
 

@@ -11,12 +11,11 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from drake_metaloco import robot
+from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
 
 # Mass left on the amputated lower leg: small enough not to matter, large enough
 # to keep the mass matrix well conditioned.
 _REMAINING_MASS_KG = 1e-5
-# Random loss times fall on the controller's grid, as a scheduled one would.
-_LOSS_TIME_STEP_S = 0.02
 
 
 class Amputation(LeafSystem):
@@ -83,9 +82,9 @@ class Amputation(LeafSystem):
     def SetSeed(self, context: Context, seed: int) -> None:
         if self._random_start_s is None:
             return
-        low, high = (round(t / _LOSS_TIME_STEP_S) for t in self._random_start_s)
+        low, high = (round(t / CONTROL_PERIOD_S) for t in self._random_start_s)
         step = np.random.default_rng([seed, 0xA4B7]).integers(low, high + 1)
-        self.set_start_time(context, float(step * _LOSS_TIME_STEP_S))
+        self.set_start_time(context, float(step * CONTROL_PERIOD_S))  # on the 50 Hz grid
 
     def start_time(self, context: Context) -> float:
         """When the part is gone in this episode (seconds)."""

@@ -16,7 +16,7 @@ import torch
 from drake_metaloco.learning.planning import make_planner
 from drake_metaloco.learning.planning.planners import Planner
 from drake_metaloco.learning.planning.reward import StateIndices, WalkingReward
-from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
+from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, ConstrainedActionSampler
 
 
 @dataclasses.dataclass
@@ -33,7 +33,7 @@ class MpcConfig:
     )
     reward_options: dict[str, Any] = dataclasses.field(default_factory=dict)
     constrained: bool = True
-    control_period_s: float = 0.02
+    control_period_s: float = CONTROL_PERIOD_S
     max_velocity: float = 8.0
     max_acceleration: float = 80.0
     max_jerk: float = 8000.0
@@ -106,9 +106,9 @@ def make_action_sampler(
     )
 
 
-def make_reward(config: MpcConfig, indices: StateIndices | None = None) -> WalkingReward:
-    options = dict(config.reward_options)
-    return WalkingReward(indices=indices or StateIndices.spotmicro(), **options)
+def make_reward(config: MpcConfig, indices: StateIndices) -> WalkingReward:
+    """The reward `config` describes, on states laid out as `indices` say."""
+    return WalkingReward(indices=indices, **dict(config.reward_options))
 
 
 def make_mpc_planner(
@@ -117,6 +117,7 @@ def make_mpc_planner(
     lower: np.ndarray,
     upper: np.ndarray,
     *,
+    indices: StateIndices,
     device: str | torch.device = "cpu",
     seed: int = 0,
 ) -> Planner:
@@ -125,7 +126,7 @@ def make_mpc_planner(
     return make_planner(
         config.planner,
         model=model,
-        reward=make_reward(config),
+        reward=make_reward(config, indices),
         sampler=sampler,
         device=device,
         seed=seed,

@@ -17,13 +17,11 @@ project's prototype (docs/drake-notes.md, "What learning to walk took"):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
-
-#: Size of the SpotMicro learning state laid out by ``StateIndices.spotmicro()``.
-SPOTMICRO_STATE_DIM = 34
 
 #: Tilt beyond which the robot counts as fallen (the authors' episode termination).
 FALL_TILT = math.pi / 4
@@ -31,7 +29,8 @@ FALL_TILT = math.pi / 4
 
 @dataclass(frozen=True)
 class StateIndices:
-    """Where the reward's quantities sit in the state vector."""
+    """Where the reward's quantities sit in the state vector (the robot side's layout,
+    e.g. ``StateIndices.from_names(OBSERVATION_NAMES)``)."""
 
     forward_velocity: int
     height: int
@@ -40,10 +39,13 @@ class StateIndices:
     yaw: int
 
     @classmethod
-    def spotmicro(cls) -> StateIndices:
-        """The Drake side's layout: q 0..11, v 12..23, roll 24, pitch 25, yaw 26,
-        angular rates 27..29, forward 30, lateral 31 and vertical 32 velocity, height 33."""
-        return cls(forward_velocity=30, height=33, roll=24, pitch=25, yaw=26)
+    def from_names(cls, names: Sequence[str]) -> StateIndices:
+        """The indices of the entries named forward_velocity, height, roll, pitch, yaw."""
+        fields = ("forward_velocity", "height", "roll", "pitch", "yaw")
+        missing = [name for name in fields if name not in names]
+        if missing:
+            raise ValueError(f"the state layout has no {', '.join(missing)}")
+        return cls(**{name: list(names).index(name) for name in fields})
 
     def max_index(self) -> int:
         """The largest index used; states need at least ``max_index() + 1`` entries."""
@@ -52,11 +54,10 @@ class StateIndices:
 
 def fallen(
     states: Tensor,
-    indices: StateIndices | None = None,
+    indices: StateIndices,
     max_tilt: float = FALL_TILT,
 ) -> Tensor:
     """True where |roll| or |pitch| exceeds ``max_tilt``; shape ``states.shape[:-1]``."""
-    indices = indices or StateIndices.spotmicro()
     return (states[..., indices.roll].abs() > max_tilt) | (
         states[..., indices.pitch].abs() > max_tilt
     )
@@ -72,7 +73,7 @@ class WalkingReward:
     ``states.shape[:-1]``.
     """
 
-    indices: StateIndices = field(default_factory=StateIndices.spotmicro)
+    indices: StateIndices
     velocity_weight: float = 1.0
     velocity_scale: float = 1.0
     height_weight: float = 1.0

@@ -47,6 +47,9 @@ from torch import Tensor
 
 ArrayLike = float | Sequence[float] | np.ndarray | Tensor
 
+#: The paper's control period: one action every 1/50 s.
+CONTROL_PERIOD_S = 0.02
+
 
 class ConstrainedActionSampler:
     """Samples and projects action sequences that obey the joint box and smoothness limits.
@@ -60,7 +63,7 @@ class ConstrainedActionSampler:
         lower: ArrayLike,
         upper: ArrayLike,
         *,
-        dt: float = 0.02,
+        dt: float = CONTROL_PERIOD_S,
         max_velocity: ArrayLike = 8.0,
         max_acceleration: ArrayLike = 80.0,
         max_jerk: ArrayLike = 8000.0,
