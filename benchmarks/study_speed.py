@@ -22,7 +22,10 @@ import sys
 import time
 from pathlib import Path
 
-from drake_metaloco import evaluate as evaluation
+from drake_metaloco.studies.evaluate import SPEED_FILE, evaluate
+from drake_metaloco.studies.registry import STUDIES
+from drake_metaloco.studies.runner import SERIES_DIR
+from drake_metaloco.studies.table import episode_outcomes
 
 CONFIGURATIONS = {  # name: label, executor, CPUs
     "local1": ("1 local worker", "local", 1),
@@ -44,7 +47,7 @@ def _episode_time(out: Path) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--study", default="table1", help=", ".join(evaluation.STUDIES))
+    parser.add_argument("--study", default="table1", help=", ".join(STUDIES))
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
@@ -64,10 +67,10 @@ def main() -> int:
     args = parser.parse_args()
     if args.report_only:
         args.only = []
-    if args.study not in evaluation.STUDIES:
+    if args.study not in STUDIES:
         print(f"error: unknown study {args.study!r}", file=sys.stderr)
         return 2
-    speed_path = args.out / evaluation.SPEED_FILE
+    speed_path = args.out / SPEED_FILE
     previous, remark = {}, args.remark
     if args.only is not None and speed_path.is_file():
         earlier = json.loads(speed_path.read_text())
@@ -82,7 +85,7 @@ def main() -> int:
                 print(f"error: no earlier measurement of {label!r} in {speed_path}")
                 return 2
             if (out / "episodes.csv").is_file():
-                outcomes = evaluation.episode_outcomes(out / "episodes.csv")
+                outcomes = episode_outcomes(out / "episodes.csv")
                 reference = reference or outcomes
                 check = {"identical": outcomes == reference, "episode_time_s": _episode_time(out)}
             else:  # its rows are gone: keep what was measured when they were there
@@ -92,7 +95,7 @@ def main() -> int:
             continue
         shutil.rmtree(out, ignore_errors=True)  # from scratch: nothing skipped
         start = time.perf_counter()
-        evaluation.evaluate(
+        evaluate(
             args.study,
             episodes=args.episodes,
             seed=args.seed,
@@ -102,9 +105,9 @@ def main() -> int:
             duration_s=args.duration,
         )
         wall_time = time.perf_counter() - start
-        outcomes = evaluation.episode_outcomes(out / "episodes.csv")
+        outcomes = episode_outcomes(out / "episodes.csv")
         # The series and plots repeat the study's own; the rows and report are the record.
-        shutil.rmtree(out / evaluation.SERIES_DIR, ignore_errors=True)
+        shutil.rmtree(out / SERIES_DIR, ignore_errors=True)
         for plot in out.glob("*.png"):
             plot.unlink()
         reference = reference or outcomes
@@ -146,9 +149,7 @@ def main() -> int:
     if args.duration is None:
         # The study's own report, now with the wall times (its episodes are done already
         # when it was run with the same seeds; any missing ones run here).
-        evaluation.evaluate(
-            args.study, episodes=args.episodes, seed=args.seed, out=args.out, workers=2
-        )
+        evaluate(args.study, episodes=args.episodes, seed=args.seed, out=args.out, workers=2)
     return 0 if all(run["identical"] for run in runs) else 1
 
 

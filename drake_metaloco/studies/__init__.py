@@ -1,0 +1,6 @@
+"""The paper's studies: episodes run in parallel, reports beside the paper's figures.
+
+Importing the package registers every study (`registry.STUDIES`); `evaluate` runs one.
+"""
+
+from drake_metaloco.studies import experts, friction, meta, three_legs, velocity  # noqa: F401

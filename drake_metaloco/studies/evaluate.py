@@ -1,0 +1,235 @@
+"""The paper's studies as one command: episodes in parallel, a report, plots, statistics.
+
+    python -m drake_metaloco.evaluate --list
+    python -m drake_metaloco.evaluate --study expert --out results/expert
+    python -m drake_metaloco.evaluate --study velocity_tracking --workers 2
+
+Each study writes `episodes.csv` (one row per episode), `report.md` (our figures beside
+the paper's), PNG plots and `summary.json`. Re-running with the same `--out` skips the
+episodes already done, so an interrupted study continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from drake_metaloco.blocks.controllers import ControllerError
+from drake_metaloco.scenario import ScenarioError
+from drake_metaloco.studies.registry import STUDIES, get_study
+from drake_metaloco.studies.runner import (
+    SERIES_DIR,
+    EvaluationError,
+    check_executor,
+    run_tasks,
+    series_file_name,
+)
+from drake_metaloco.studies.table import EpisodeTable
+
+SPEED_FILE = "speed.json"
+
+
+def evaluate(
+    study_name: str,
+    *,
+    episodes: int | None = None,
+    seed: int = 0,
+    out: Path | None = None,
+    workers: int = 1,
+    duration_s: float | None = None,
+    progress: bool = True,
+    executor: str = "local",
+    ray_address: str | None = None,
+    rerun_rows: Sequence[str] = (),
+) -> dict[str, Any]:
+    """Runs the study's missing episodes and writes its report; returns its summary.
+
+    `duration_s` shortens every episode (for quick checks; the paper's are 10 or 20 s).
+    `executor` and `ray_address`: see `run_tasks`. `rerun_rows` (row labels, e.g.
+    "meta-trained") runs those rows' episodes again, e.g. after their model was retrained.
+    """
+    study = get_study(study_name)
+    episodes = study.default_episodes if episodes is None else episodes
+    if episodes < 1 or workers < 1:
+        raise EvaluationError("need --episodes >= 1 and --workers >= 1")
+    if not 0 <= seed <= 1_000_000:  # the study's seeds are seed * 1000 + 10 000 + episode
+        raise EvaluationError(f"--seed must be in [0, 1000000], got {seed}")
+    check_executor(executor)
+    if duration_s is not None and not duration_s > 0:
+        raise EvaluationError(f"--duration must be positive, got {duration_s}")
+    out = out or Path("results") / study_name
+    all_tasks = [
+        dataclasses.replace(task, duration_s=duration_s or task.duration_s)
+        for task in study.tasks(episodes, seed)
+    ]
+    rows_of_study = list(dict.fromkeys(task.row for task in all_tasks))
+    unknown_rows = [row for row in rerun_rows if row not in rows_of_study]
+    if unknown_rows:
+        raise EvaluationError(
+            f"no row {unknown_rows[0]!r} in study {study_name!r}; valid rows: "
+            + ", ".join(rows_of_study)
+        )
+    (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
+    table = EpisodeTable(out / "episodes.csv")
+    rerun_keys = {task.key for task in all_tasks if task.row in rerun_rows}
+    tasks = [t for t in all_tasks if t.key in rerun_keys or t.key not in table.done_keys]
+    _check_controllers({task.controller for task in tasks})  # before anything is removed
+    if rerun_keys:
+        table.remove(rerun_keys)
+        for key in rerun_keys:
+            (out / SERIES_DIR / series_file_name(key)).unlink(missing_ok=True)
+    start = time.perf_counter()
+    run_tasks(
+        tasks,
+        workers=workers,
+        series_dir=out / SERIES_DIR,
+        done=table.append,
+        progress=progress,
+        executor=executor,
+        ray_address=ray_address,
+    )
+    wall_time = time.perf_counter() - start
+    wanted = {task.key for task in all_tasks}
+    rows = [row for row in table.rows if row["key"] in wanted]
+    body, summary = study.report(rows, out)
+    if executor == "local":
+        where = f"{workers} local worker process(es)"
+    else:
+        where = f"Ray at {ray_address}" if ray_address else f"a local Ray of {workers} CPU(s)"
+    summary["wall_time_s_this_run"] = wall_time
+    summary["episodes_run_this_run"] = len(tasks)
+    report = (
+        f"# Study `{study_name}`\n\n{study.description}.\n\n"
+        f"{episodes} episodes per cell, seeds from {seed}; success = the whole episode "
+        "without |roll| or |pitch| > π/4. Produced by\n\n"
+        f"    python -m drake_metaloco.evaluate --study {study_name} --episodes {episodes} "
+        f"--seed {seed} --out {out}\n\n{body}\n\n"
+        f"{_speed_section(out)}"
+        + (
+            f"This run: {len(tasks)} episodes in {wall_time:.0f} s on {where}.\n"
+            if tasks
+            else f"All {len(all_tasks)} episodes were in `episodes.csv` already; none ran now.\n"
+        )
+    )
+    (out / "report.md").write_text(report)
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    return summary
+
+
+def _speed_section(out: Path) -> str:
+    """The study's wall times by executor, where `benchmarks/study_speed.py` measured them."""
+    path = out / SPEED_FILE
+    if not path.is_file():
+        return ""
+    speed = json.loads(path.read_text())
+    lines = [
+        "## Wall time on this machine",
+        "",
+        f"The whole study ({speed['episodes']} episodes), measured by "
+        f"`{speed['command']}` on {speed['machine']}, {speed['date']}:",
+        "",
+        "| executor | CPUs | wall time | speed-up | episode time / wall time | "
+        "same rows as 1 worker |",
+        "|---|---|---|---|---|---|",
+    ]
+    base = speed["runs"][0]["wall_time_s"]
+    for run in speed["runs"]:
+        episode_time = run.get("episode_time_s")
+        parallel = f"{episode_time / run['wall_time_s']:.2f}" if episode_time else "—"
+        lines.append(
+            f"| {run['label']} | {run['cpus']} | {run['wall_time_s'] / 60:.1f} min | "
+            f"{base / run['wall_time_s']:.2f}× | {parallel} | "
+            f"{'yes' if run['identical'] else 'NO'} |"
+        )
+    lines += [
+        "",
+        "Speed-up: the 1-worker wall time over this one. Episode time / wall time: the "
+        "episodes' own wall times summed, over the run's wall time (how many episodes ran "
+        "at once, on average; unlike the speed-up it does not depend on how fast the "
+        "machine was at the hour of each run).",
+    ]
+    if speed.get("remark"):
+        lines += ["", speed["remark"]]
+    return "\n".join(lines) + "\n\n"
+
+
+def _check_controllers(controllers: set[str]) -> None:
+    """Fails before any episode runs if a controller cannot be built."""
+    from drake_metaloco.blocks.controllers import make_controller
+
+    for controller in sorted(controllers):
+        make_controller(controller)
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--study", help="the study to run (see --list)")
+    parser.add_argument("--list", action="store_true", help="list the studies and exit")
+    parser.add_argument("--episodes", type=int, help="episodes per cell (default: the paper's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="output directory (default results/STUDY)")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--duration", type=float, help="shorten every episode (seconds)")
+    parser.add_argument(
+        "--executor",
+        default="local",
+        help="local (worker processes) or ray (Ray tasks; see --ray-address)",
+    )
+    parser.add_argument(
+        "--rerun",
+        nargs="+",
+        default=(),
+        metavar="ROW",
+        help="run these rows' episodes again (row labels as in the report, e.g. "
+        "'meta-trained'), e.g. after retraining their model",
+    )
+    parser.add_argument(
+        "--ray-address",
+        help="an existing Ray cluster, e.g. ray://head:10001 or auto (default: start a local "
+        "Ray with --workers CPUs)",
+    )
+    args = parser.parse_args(argv)
+    if args.list:
+        for study in STUDIES.values():
+            print(f"{study.name:20s} {study.description} ({study.default_episodes} episodes)")
+        return 0
+    if not args.study:
+        parser.error("--study is required (or --list)")
+    try:
+        evaluate(
+            args.study,
+            episodes=args.episodes,
+            seed=args.seed,
+            out=args.out,
+            workers=args.workers,
+            duration_s=args.duration,
+            executor=args.executor,
+            ray_address=args.ray_address,
+            rerun_rows=args.rerun,
+        )
+    except (EvaluationError, ScenarioError, ControllerError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    out = args.out or Path("results") / args.study
+    print((out / "report.md").read_text())
+    return 0

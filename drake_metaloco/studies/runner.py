@@ -1,0 +1,209 @@
+"""Running a study's episodes: the task, one episode, and the local and Ray executors."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+SERIES_DIR = "series"
+
+
+class EvaluationError(ValueError):
+    """An unknown study or bad arguments."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeTask:
+    """One episode of a study: which controller, in which scenario, with which seed."""
+
+    row: str  # e.g. the controller's label in the report
+    column: str  # e.g. the condition
+    controller: str
+    scenario: str
+    seed: int
+    scenario_text: str = ""
+    duration_s: float | None = None
+    keep_series: bool = False
+
+    @property
+    def key(self) -> str:
+        return f"{self.row}|{self.column}|{self.seed}"
+
+    @property
+    def series_name(self) -> str:
+        return series_file_name(self.key)
+
+
+def series_file_name(key: str) -> str:
+    """The file of an episode's time series, from its task key."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in key)
+    return f"{safe}.npz"
+
+
+def task_fields(row: dict[str, Any]) -> dict[str, Any]:
+    """The `EpisodeTask` fields of an `episodes.csv` row."""
+    names = {field.name for field in dataclasses.fields(EpisodeTask)}
+    fields = {k: row[k] for k in names if k in row}
+    fields["seed"] = int(fields["seed"])
+    fields["scenario_text"] = fields.get("scenario_text") or ""
+    return fields
+
+
+def series_of(row: dict[str, Any], out: Path) -> dict[str, np.ndarray] | None:
+    """The time series an episode row kept in the study's `out`, or None."""
+    file = out / SERIES_DIR / EpisodeTask(**task_fields(row)).series_name
+    if not file.is_file():
+        return None
+    with np.load(file, allow_pickle=False) as data:
+        return {key: data[key] for key in data.files}
+
+
+# Episodes ------------------------------------------------------------------------------
+
+_RUNNERS: dict[tuple[str, str, str], Any] = {}  # per worker process: reuse diagrams
+
+
+def run_task(task: EpisodeTask) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
+    """Runs one episode (in whichever process or Ray worker) and returns its metrics row
+    and, for a task that keeps it, its time series (written by the caller, so a worker on
+    another machine needs no access to the output directory)."""
+    from drake_metaloco.blocks.controllers import make_controller
+    from drake_metaloco.blocks.observation import FORWARD_VELOCITY
+    from drake_metaloco.diagram import MakeScenarioDiagram
+    from drake_metaloco.episode import EpisodeRunner, episode_metrics
+    from drake_metaloco.scenario import load_scenario
+
+    cache_key = (task.controller, task.scenario, task.scenario_text)
+    if cache_key not in _RUNNERS:
+        scenario = load_scenario(task.scenario, text=task.scenario_text or None)
+        systems = MakeScenarioDiagram(scenario, make_controller(task.controller))
+        _RUNNERS[cache_key] = (EpisodeRunner(systems), scenario)
+    runner, scenario = _RUNNERS[cache_key]
+    log = runner.run(duration_s=task.duration_s or scenario.duration_s, seed=task.seed)
+    row = dataclasses.asdict(task) | episode_metrics(log)
+    row["key"] = task.key
+    if not task.keep_series:
+        return row, None
+    series = {
+        "times_s": log.times_s,
+        "commanded_velocity": np.append(log.commands, np.nan)[: len(log.times_s)],
+        "forward_velocity": log.observations[:, FORWARD_VELOCITY],
+        "base_positions": log.base_positions,
+    }
+    series |= {
+        k: np.asarray(v)
+        for k, v in log.extras.items()
+        if isinstance(v, np.ndarray) and v.dtype.kind in "fiub"
+    }
+    return row, series
+
+
+def _init_worker() -> None:
+    from drake_metaloco.blocks.controllers import set_torch_threads
+
+    set_torch_threads(1)  # one thread per worker process: the threading rule
+
+
+def _run_task_in_worker(task: EpisodeTask) -> tuple[dict[str, Any], dict | None]:
+    _init_worker()
+    return run_task(task)
+
+
+EXECUTORS = ("local", "ray")
+
+
+def check_executor(executor: str) -> None:
+    if executor not in EXECUTORS:
+        raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+
+
+def run_tasks(
+    tasks: list[EpisodeTask],
+    *,
+    workers: int,
+    series_dir: Path,
+    done: Callable[[dict[str, Any]], None],
+    progress: bool = True,
+    executor: str = "local",
+    ray_address: str | None = None,
+) -> None:
+    """Runs tasks and calls `done` with each row as it finishes.
+
+    `local`: on `workers` processes of this machine (1: in this process). `ray`: as Ray
+    tasks of one CPU each, on the cluster at `ray_address`, or on a local Ray of
+    `workers` CPUs when it is None. Every episode is seeded and single-threaded, so the
+    rows do not depend on the executor or the number of workers.
+    """
+    check_executor(executor)
+    if not tasks:
+        return
+    bar = tqdm(total=len(tasks), disable=not progress, unit="episode", file=sys.stderr)
+
+    def finish(result: tuple[dict[str, Any], dict | None]) -> None:
+        row, series = result
+        if series is not None:
+            _write_series(series_dir / series_file_name(row["key"]), series)
+        done(row)
+        bar.update(1)
+
+    if executor == "ray":
+        for result in _ray_results(tasks, workers=workers, address=ray_address):
+            finish(result)
+    elif workers <= 1:
+        _init_worker()
+        for task in tasks:
+            finish(run_task(task))
+    else:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        with context.Pool(workers, initializer=_init_worker) as pool:
+            for result in pool.imap_unordered(run_task, tasks):
+                finish(result)
+    bar.close()
+
+
+def _ray_results(
+    tasks: list[EpisodeTask], *, workers: int, address: str | None
+) -> Iterable[tuple[dict[str, Any], dict | None]]:
+    """Yields task results as Ray finishes them; starts (and stops) a local Ray if needed."""
+    try:
+        import ray
+    except ImportError:
+        raise EvaluationError(
+            "--executor ray needs Ray: pip install 'drake_metaloco[ray]'"
+        ) from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        options: dict[str, Any] = {
+            "log_to_driver": False,
+            "include_dashboard": False,
+            "configure_logging": False,
+        }
+        if address:
+            ray.init(address=address, **options)
+        else:
+            ray.init(num_cpus=workers, **options)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=2)(_run_task_in_worker)
+        pending = [remote.remote(task) for task in tasks]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _write_series(path: Path, series: dict[str, np.ndarray]) -> None:
+    """Writes a series file atomically: a study interrupted mid-write leaves none."""
+    partial = path.with_name(path.name + ".partial")
+    with partial.open("wb") as file:
+        np.savez_compressed(file, **series)
+    partial.replace(path)

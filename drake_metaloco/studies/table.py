@@ -1,0 +1,92 @@
+"""`episodes.csv`: a study's episodes on disk, one row each, and reading them back."""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+from typing import Any
+
+_TEXT_COLUMNS = ("row", "column", "controller", "scenario", "scenario_text", "key")
+
+#: Columns that measure this machine's speed, not the episode: they differ run to run.
+TIMING_COLUMNS = frozenset(
+    {"wall_time_s", "realtime_factor", "mpc_step_ms_median", "adapter_step_ms_median"}
+)
+
+
+class EpisodeTable:
+    """episodes.csv: appended row by row, so an interrupted study loses nothing."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        # As written, so that rewriting the file (for a new column) changes no value's text.
+        self._text_rows: list[dict[str, str]] = []
+        if path.is_file():
+            with path.open(newline="") as file:
+                self._text_rows = list(csv.DictReader(file))
+        self.rows: list[dict[str, Any]] = [parse_row(row) for row in self._text_rows]
+        self._columns = list(self._text_rows[0]) if self._text_rows else None
+
+    @property
+    def done_keys(self) -> set[str]:
+        return {row["key"] for row in self.rows}
+
+    def append(self, row: dict[str, Any]) -> None:
+        text_row = {k: str(v) if v is not None else "" for k, v in row.items()}
+        new_columns = [key for key in row if key not in (self._columns or [])]
+        if self._columns is None or new_columns:
+            # A column first seen now (e.g. velocity_rmse_mps): rewrite with the union.
+            self._columns = [*(self._columns or []), *new_columns]
+            self._rewrite(self._text_rows)
+        with self.path.open("a", newline="") as file:
+            csv.DictWriter(file, fieldnames=self._columns, restval="").writerow(text_row)
+        self._text_rows.append(text_row)
+        self.rows.append(parse_row(text_row))
+
+    def remove(self, keys: set[str]) -> int:
+        """Forgets the episodes with these keys (rewritten atomically); returns how many."""
+        kept = [row for row in self._text_rows if row["key"] not in keys]
+        removed = len(self._text_rows) - len(kept)
+        if removed:
+            self._rewrite(kept)
+            self._text_rows = kept
+            self.rows = [parse_row(row) for row in kept]
+        return removed
+
+    def _rewrite(self, text_rows: list[dict[str, str]]) -> None:
+        """Replaces the file, atomically, by the header and these rows."""
+        temporary = self.path.with_name(self.path.name + ".tmp")
+        with temporary.open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=self._columns, restval="")
+            writer.writeheader()
+            writer.writerows(text_rows)
+        os.replace(temporary, self.path)
+
+
+def episode_outcomes(path: Path) -> dict[str, dict[str, Any]]:
+    """An `episodes.csv`'s rows by key, parsed, without the timing columns: what must not
+    depend on where or how the episodes ran (compared exactly: the floats are as written)."""
+    with path.open(newline="") as file:
+        return {
+            row["key"]: {k: v for k, v in parse_row(row).items() if k not in TIMING_COLUMNS}
+            for row in csv.DictReader(file)
+        }
+
+
+def parse_row(row: dict[str, str]) -> dict[str, Any]:
+    """A row as read from the CSV, with its booleans, numbers and empty cells typed."""
+    parsed: dict[str, Any] = {}
+    for key, value in row.items():
+        if value in ("True", "False"):
+            parsed[key] = value == "True"
+        elif value in ("", "None"):
+            parsed[key] = None
+        elif key in _TEXT_COLUMNS:
+            parsed[key] = value
+        else:
+            try:
+                parsed[key] = float(value) if key not in ("seed",) else int(float(value))
+            except ValueError:
+                parsed[key] = value
+    return parsed

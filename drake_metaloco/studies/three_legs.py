@@ -1,0 +1,332 @@
+"""Studies on three legs: a lower leg missing from the start or lost mid-walk, and the
+lateral force on both sides with mirrored data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drake_metaloco.studies.paper import PAPER_ANY_LEG, PAPER_LEG_LOSS, PAPER_THREE_LEGS
+from drake_metaloco.studies.plots import (
+    bar_plot,
+    condition_names_of,
+    grouped_bar_plot,
+    pyplot,
+    smooth,
+)
+from drake_metaloco.studies.registry import (
+    DEFAULT_EXPERT,
+    META_FOUR,
+    META_FOUR_MIRRORED,
+    Study,
+    one_scenario_tasks,
+    register,
+    seeds,
+)
+from drake_metaloco.studies.runner import EpisodeTask, series_of
+from drake_metaloco.studies.stats import (
+    Rows,
+    cell_summary,
+    format_cell,
+    format_distance,
+    format_success,
+    grid_cell,
+    group_rows,
+    mean_std,
+    one_scenario_cells,
+    table_head,
+    table_row,
+)
+
+AMPUTATION_EXPERT = "expert:amputation"
+META_THREE_LEGS = "meta:three_legs"
+AMPUTATION_ROWS = (
+    ("default expert", DEFAULT_EXPERT),
+    ("from scratch, four-legged box", "expert:amputation_from_scratch"),
+    ("default model in the stance box, untrained", "expert:amputation_stance_untrained"),
+    ("fine-tuned from default, four-legged box", "expert:amputation_finetuned_no_stance"),
+    ("stance, from scratch", "expert:amputation_stance_scratch"),
+    ("stance + fine-tuned from default (amputation expert)", AMPUTATION_EXPERT),
+    ("meta-trained, three legs", META_THREE_LEGS),
+)
+LEGS = ("front_right", "front_left", "rear_left", "rear_right")
+ANY_LEG_ROWS = (
+    ("stand", "stand"),
+    ("default expert", DEFAULT_EXPERT),
+    ("meta-trained, three legs", META_THREE_LEGS),
+)
+
+
+def _time_up(cell: Rows) -> tuple[float, float]:
+    """Mean and standard deviation of the time before the fall: an episode ends at it."""
+    return mean_std(row["duration_s"] for row in cell)
+
+
+def _amputation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return one_scenario_tasks(AMPUTATION_ROWS, "amputation", episodes, seed)
+
+
+def _amputation_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    lines = table_head("controller", "success, distance", "time before the fall (s)", "paper")
+    summary = {}
+    for label, cell in one_scenario_cells(rows, AMPUTATION_ROWS, "amputation"):
+        up = _time_up(cell)
+        summary[label] = cell_summary(cell) | {"time_up_mean_s": up[0], "time_up_std_s": up[1]}
+        paper = PAPER_THREE_LEGS if label.endswith("(amputation expert)") else "—"
+        lines.append(
+            f"| {label} | {format_cell(summary[label])} | {up[0]:.1f} ± {up[1]:.1f} | {paper} |"
+        )
+    bar_plot(summary, out / "distance_on_three_legs.png", "front-right lower leg missing, 10 s")
+    return "\n".join(lines), summary
+
+
+def _leg_text(leg: str, start_s: float = 0.0) -> str:
+    return f"{{amputations: [{{leg: {leg}, start_s: {start_s}}}]}}"
+
+
+def _any_leg_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(label, leg, controller, "amputation", s, scenario_text=_leg_text(leg))
+        for label, controller in ANY_LEG_ROWS
+        for leg in LEGS
+        for s in seeds(seed, episodes)
+    ]
+
+
+def _any_leg_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    lines = table_head("controller \\ lower leg missing", *LEGS)
+    summary: dict[str, Any] = {}
+    for label, _ in ANY_LEG_ROWS:
+        cells = []
+        for leg in LEGS:
+            text = grid_cell(groups, summary, label, leg)
+            if (label, leg) in groups:
+                up = _time_up(groups[(label, leg)])
+                summary[label][leg]["time_up_mean_s"] = up[0]
+                text += f" (up {up[0]:.1f} s)"
+            cells.append(text)
+        lines.append(table_row(label, *cells))
+    lines.append(f"\n{PAPER_ANY_LEG}")
+    grouped_bar_plot(
+        summary,
+        [label for label, _ in ANY_LEG_ROWS],
+        LEGS,
+        out / "distance_per_missing_leg.png",
+        "one lower leg missing from the start",
+    )
+    return "\n".join(lines), summary
+
+
+def leg_loss_time_s(seed: int) -> float:
+    """When the leg is lost in a `leg_loss` episode: 2.0 to 6.0 s in 0.1 s steps, by seed."""
+    return 2.0 + (seed * 37 % 41) / 10.0
+
+
+LEG_LOSS_LABEL = "meta-trained, three legs"
+
+
+def _leg_loss_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    label = LEG_LOSS_LABEL
+    tasks = [
+        EpisodeTask(label, "no damage", META_THREE_LEGS, "default", s, keep_series=True)
+        for s in seeds(seed, episodes)
+    ]
+    for leg in LEGS:
+        for s in seeds(seed, episodes):
+            text = _leg_text(leg, leg_loss_time_s(s))
+            tasks.append(
+                EpisodeTask(label, leg, META_THREE_LEGS, "default", s, text, keep_series=True)
+            )
+    return tasks
+
+
+def _leg_loss_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    names = condition_names_of(rows, LEG_LOSS_LABEL)
+    lines = table_head(
+        "lower leg lost",
+        "success",
+        "distance in 10 s",
+        "before the loss",
+        "after the loss",
+        "most likely condition 0.5–1.5 s after the loss",
+    )
+    summary: dict[str, Any] = {}
+    for column in ("no damage", *LEGS):
+        cell = groups.get((LEG_LOSS_LABEL, column))
+        if not cell:
+            continue
+        summary[column] = cell_summary(cell)
+        if column == "no damage":
+            lines.append(f"| none (four legs) | {format_cell(summary[column])} | | | | |")
+            continue
+        before, after, chosen = _around_the_loss(cell, out, names)
+        summary[column] |= {
+            "distance_before_loss_mean_m": mean_std(before)[0],
+            "distance_after_loss_mean_m": mean_std(after)[0],
+            "detected_as": {name: chosen.count(name) for name in sorted(set(chosen))},
+        }
+        detected = ", ".join(
+            f"{name} ×{count}" for name, count in summary[column]["detected_as"].items()
+        )
+        lines.append(
+            f"| {column} | {format_success(summary[column])} | "
+            f"{format_distance(summary[column])} | {mean_std(before)[0]:.2f} m | "
+            f"{mean_std(after)[0]:.2f} m | {detected} |"
+        )
+    lines.append(
+        "\nThe leg is lost at 2.0–6.0 s (by seed, `leg_loss_time_s`); an episode that falls "
+        f"counts its distance up to the fall. {PAPER_LEG_LOSS}"
+    )
+    _leg_loss_plot(rows, out, names)
+    return "\n".join(lines), summary
+
+
+def _around_the_loss(
+    cell: Rows, out: Path, names: list[str]
+) -> tuple[list[float], list[float], list[str]]:
+    """Per episode of the cell: the distance before and after the loss, and the condition
+    most likely 0.5–1.5 s after it."""
+    before, after, chosen = [], [], []
+    for row in cell:
+        data = series_of(row, out)
+        if data is None:
+            continue
+        loss = leg_loss_time_s(int(row["seed"]))
+        times, x = data["times_s"], data["base_positions"][:, 0]
+        at_loss = int(np.searchsorted(times, loss))
+        if at_loss < len(times):
+            before.append(float(x[at_loss] - x[0]))
+            after.append(float(x[-1] - x[at_loss]))
+        if "condition_likelihoods" in data and names:
+            window = (data["condition_times_s"] >= loss + 0.5) & (
+                data["condition_times_s"] < loss + 1.5
+            )
+            if window.any():
+                mean = data["condition_likelihoods"][window].mean(axis=0)
+                chosen.append(names[int(np.argmax(mean))])
+    return before, after, chosen
+
+
+def _leg_loss_plot(rows: Rows, out: Path, names: list[str]) -> None:
+    """Mean condition likelihoods against the time since the loss, one panel per leg."""
+    from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
+
+    plt = pyplot()
+    figure, axes = plt.subplots(1, len(LEGS), figsize=(14, 3.2), sharey=True)
+    for axis, leg in zip(axes, LEGS, strict=True):
+        curves = []
+        for row in rows:
+            if row["column"] != leg:
+                continue
+            data = series_of(row, out)
+            if data is None or "condition_likelihoods" not in data:
+                continue
+            relative = data["condition_times_s"] - leg_loss_time_s(int(row["seed"]))
+            grid = np.arange(-1.0, 3.0, CONTROL_PERIOD_S)
+            likelihoods = data["condition_likelihoods"]
+            curve = np.full((len(grid), likelihoods.shape[1]), np.nan)
+            inside = (grid >= relative[0]) & (grid <= relative[-1])
+            for index in range(likelihoods.shape[1]):
+                curve[inside, index] = np.interp(grid[inside], relative, likelihoods[:, index])
+            curves.append(curve)
+        if not curves:
+            continue
+        mean = np.nanmean(np.array(curves), axis=0)
+        for index in range(mean.shape[1]):
+            name = names[index] if index < len(names) else f"condition {index}"
+            axis.plot(grid, smooth(mean[:, index], 5), label=name)
+        axis.axvline(0.0, color="k", lw=0.8, ls="--")
+        axis.set_title(f"{leg} lower leg lost ({len(curves)} episodes)", fontsize=9)
+        axis.set_xlabel("time since the loss (s)")
+        axis.grid(alpha=0.3)
+    axes[0].set_ylabel("condition likelihood")
+    axes[-1].legend(fontsize=6)
+    figure.tight_layout()
+    figure.savefig(out / "leg_loss_likelihoods.png", dpi=110)
+    plt.close(figure)
+
+
+MIRROR_ROWS = (
+    ("default expert", DEFAULT_EXPERT),
+    ("meta-trained", META_FOUR),
+    ("meta-trained with mirrored data", META_FOUR_MIRRORED),
+)
+MIRROR_COLUMNS = (
+    ("+3.5 N (to the left, as trained)", ""),
+    (
+        "−3.5 N (mirror image)",
+        "{pushes: [{start_s: 0.0, duration_s: .inf, force_N: [0.0, -3.5, 0.0]}]}",
+    ),
+)
+
+
+def _mirror_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(label, column, controller, "lateral_force", s, scenario_text=text)
+        for label, controller in MIRROR_ROWS
+        for column, text in MIRROR_COLUMNS
+        for s in seeds(seed, episodes)
+    ]
+
+
+def _mirror_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    groups = group_rows(rows)
+    columns = [column for column, _ in MIRROR_COLUMNS]
+    lines = table_head("controller", *columns)
+    summary: dict[str, Any] = {}
+    for label, _ in MIRROR_ROWS:
+        cells = [grid_cell(groups, summary, label, column) for column in columns]
+        lines.append(table_row(label, *cells))
+    lines.append(
+        "\nThe mirrored meta-model is meta-trained on the same experts' data and its mirror "
+        "image (`meta_train --mirror`): the lateral force to the right and the blocked "
+        "front-left hip become conditions of their own."
+    )
+    grouped_bar_plot(
+        summary,
+        [label for label, _ in MIRROR_ROWS],
+        columns,
+        out / "lateral_force_both_sides.png",
+        "constant 3.5 N lateral force",
+    )
+    return "\n".join(lines), summary
+
+
+register(
+    Study(
+        "amputation",
+        "three legs (front-right lower leg missing): the default expert, the expert "
+        "trained from scratch, and the stance and fine-tuning that make it walk",
+        10,
+        _amputation_tasks,
+        _amputation_report,
+    ),
+    Study(
+        "amputation_any_leg",
+        "each of the four lower legs missing from the start: one controller for all, "
+        "against stand and the default expert",
+        10,
+        _any_leg_tasks,
+        _any_leg_report,
+    ),
+    Study(
+        "leg_loss",
+        "a lower leg lost at 2–6 s of a walk on four legs: the three-legs meta-model "
+        "recognising the loss and walking on",
+        10,
+        _leg_loss_tasks,
+        _leg_loss_report,
+    ),
+    Study(
+        "mirror_lateral_force",
+        "the lateral force to the left (+3.5 N, trained) and to the right (−3.5 N): "
+        "meta-trained with and without mirrored data",
+        10,
+        _mirror_tasks,
+        _mirror_report,
+    ),
+)

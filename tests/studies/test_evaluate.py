@@ -1,0 +1,62 @@
+"""The evaluation command: a study's report, resumption, re-runs, bad input."""
+
+import csv
+
+import pytest
+
+from drake_metaloco.studies.evaluate import evaluate
+from drake_metaloco.studies.registry import STUDIES
+from drake_metaloco.studies.runner import EvaluationError
+from drake_metaloco.studies.table import episode_outcomes
+from drake_metaloco.studies.velocity import VELOCITY_SCENARIOS
+
+
+def test_a_study_writes_its_report_and_skips_done_episodes(tmp_path, velocity_study):
+    out = tmp_path / "velocity"
+    summary = velocity_study(out)
+    assert summary["episodes_run_this_run"] == 4
+    with (out / "episodes.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert len(rows) == 4 and {r["column"] for r in rows} == set(VELOCITY_SCENARIOS)
+    assert "| varying_velocity |" in (out / "report.md").read_text()
+    assert (out / "velocity_tracking.png").is_file()
+    assert velocity_study(out)["episodes_run_this_run"] == 0
+    assert velocity_study(out, episodes=3)["episodes_run_this_run"] == 2
+    row = rows[0]["row"]
+    with pytest.raises(EvaluationError, match=f"valid rows: {row}"):
+        evaluate("velocity_tracking", episodes=3, out=out, rerun_rows=["nope"])
+    assert len(episode_outcomes(out / "episodes.csv")) == 6
+    rerun = velocity_study(out, episodes=3, rerun_rows=[row])
+    assert rerun["episodes_run_this_run"] == 6
+    assert len(episode_outcomes(out / "episodes.csv")) == 6
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"episodes": 0}, "need --episodes >= 1"),
+        ({"seed": -1}, "--seed must be in"),
+        ({"duration_s": 0.0}, "--duration must be positive"),
+        ({"executor": "dask"}, "unknown executor"),
+    ],
+)
+def test_bad_arguments_are_refused_before_anything_is_written(tmp_path, options, message):
+    with pytest.raises(EvaluationError, match=message):
+        evaluate("expert", out=tmp_path / "out", **options)
+    assert not (tmp_path / "out").exists()
+
+
+def test_unknown_executor_is_refused_before_any_episode(tmp_path, evaluate_cli):
+    result = evaluate_cli("--study", "table1", "--executor", "dask", "--out", "out")
+    assert result.returncode == 2
+    assert "unknown executor 'dask'; valid: local, ray" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_unknown_study_exits_2(evaluate_cli):
+    result = evaluate_cli("--study", "moon")
+    assert result.returncode == 2 and "valid studies: " in result.stderr
+    assert "Traceback" not in result.stderr
+    listed = evaluate_cli("--list")
+    assert [line.split()[0] for line in listed.stdout.splitlines()] == list(STUDIES)

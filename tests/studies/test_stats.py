@@ -1,0 +1,49 @@
+"""Cell statistics and the report tables' pieces."""
+
+import numpy as np
+import pytest
+
+from drake_metaloco.studies.stats import (
+    cell_summary,
+    grid_cell,
+    group_rows,
+    mean_std,
+    table_head,
+    table_row,
+    welch_p_value,
+)
+
+
+def test_welch_p_value_and_summary():
+    rng = np.random.default_rng(0)
+    same = welch_p_value(rng.normal(0, 1, 50), rng.normal(0, 1, 50))
+    different = welch_p_value(rng.normal(0, 1, 50), rng.normal(2, 1, 50))
+    assert same > 0.01 and different < 1e-6
+    rows = [
+        {"distance_m": d, "fell": f, "desired_joint_jerk_rms": 1.0}
+        for d, f in [(3.0, False), (1.0, True), (2.0, False)]
+    ]
+    summary = cell_summary(rows)
+    assert summary["success_rate"] == pytest.approx(2 / 3)
+    assert summary["distance_mean_m"] == pytest.approx(2.0)
+    assert summary["distance_std_m"] == pytest.approx(1.0)
+
+
+def test_mean_std_skips_missing_values_and_a_single_value_has_no_spread():
+    assert mean_std([2.0, None, 4.0]) == (3.0, pytest.approx(np.sqrt(2)))
+    assert mean_std([5.0]) == (5.0, 0.0)
+    assert all(np.isnan(mean_std([None])))
+    assert np.isnan(welch_p_value([1.0], [2.0, 3.0]))
+
+
+def test_a_grid_cell_is_summarised_where_it_has_episodes_and_a_dash_where_not():
+    episodes = [
+        {"row": "a", "column": "x", "distance_m": d, "fell": False, "desired_joint_jerk_rms": 1}
+        for d in (1.0, 3.0)
+    ]
+    groups, summary = group_rows(episodes), {}
+    assert grid_cell(groups, summary, "a", "x") == "100 %, 2.00 ± 1.41 m"
+    assert grid_cell(groups, summary, "a", "y") == "–"
+    assert list(summary) == ["a"] and list(summary["a"]) == ["x"]
+    assert table_head("model", "p") == ["| model | p |", "|---|---|"]
+    assert table_row("a", "1", "2") == "| a | 1 | 2 |"
