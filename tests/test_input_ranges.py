@@ -84,7 +84,9 @@ def test_unwritable_outputs_are_refused_before_the_work(target, tmp_path):
 
 
 def test_unknown_reward_options_list_the_valid_ones(tmp_path):
-    result = _run("train", "--reward", '{"no_such_key": 1}', "--out", str(tmp_path / "run"))
+    result = _run(
+        "train", "--set", "mpc.reward_options={no_such_key: 1}", "--out", str(tmp_path / "run")
+    )
     assert result.returncode == 2
     assert "no_such_key" in result.stderr and "velocity_scale" in result.stderr
     assert "Traceback" not in result.stderr and not (tmp_path / "run").exists()

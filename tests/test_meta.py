@@ -4,14 +4,17 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from drake_metaloco.blocks.controllers import ControllerError, make_controller
 from drake_metaloco.blocks.controllers.meta_adapter import MetaController
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
+from drake_metaloco.learning import MetaModel
 from drake_metaloco.learning.meta.reptile import ReptileConfig
 from drake_metaloco.programs.meta_train import MetaTrainingError, main, run_meta_training
-from drake_metaloco.programs.train import TrainingConfig, default_mpc_config, train
+from drake_metaloco.programs.train import train
+from drake_metaloco.programs.train_recipe import TrainingConfig, default_mpc_config
 from drake_metaloco.scenario import load_scenario
 
 TINY_MPC = default_mpc_config("cem")
@@ -51,7 +54,7 @@ def tiny_meta_model(tiny_experts, tmp_path_factory):
 def test_meta_training_writes_a_model_with_its_provenance(tiny_meta_model):
     settings = json.loads((tiny_meta_model / "meta.json").read_text())
     assert settings["provenance"]["git_commit"]
-    assert settings["provenance"]["reptile"]["outer_iterations"] == 20
+    assert settings["provenance"]["recipe"]["reptile"]["outer_iterations"] == 20
     assert len(settings["provenance"]["transitions"]) == 2
     assert all(count > 0 for count in settings["provenance"]["transitions"].values())
     assert (tiny_meta_model / "meta_training_log.csv").is_file()
@@ -63,8 +66,8 @@ def test_planner_options_are_merged_over_the_experts_and_checked(tiny_experts, t
     run_meta_training(experts, tmp_path / "fast", tiny, planner_options={"population": 8})
     settings = json.loads((tmp_path / "fast" / "meta.json").read_text())
     assert settings["mpc"]["planner_options"] == {"population": 8, "iterations": 1, "horizon": 2}
-    assert "--planner-options" in settings["provenance"]["command"]
-    with pytest.raises(MetaTrainingError, match="invalid --planner-options"):
+    assert settings["provenance"]["recipe"]["planner_options"] == {"population": 8}
+    with pytest.raises(MetaTrainingError, match="invalid planner_options"):
         run_meta_training(experts, tmp_path / "bad", tiny, planner_options={"horizon": -1})
     assert not (tmp_path / "bad").exists()
 
@@ -72,29 +75,38 @@ def test_planner_options_are_merged_over_the_experts_and_checked(tiny_experts, t
 def test_adapter_options_reach_the_meta_controller_and_bad_ones_exit_2(
     tiny_experts, tmp_path, capsys
 ):
-    experts = [str(tiny_experts / "default"), str(tiny_experts / "slippery")]
-    tiny = ["--iterations", "2", "--inner-steps", "1"]
+    experts = f"experts=[{tiny_experts / 'default'}, {tiny_experts / 'slippery'}]"
+    tiny = [
+        "--set",
+        experts,
+        "--set",
+        "reptile.outer_iterations=2",
+        "--set",
+        "reptile.inner_steps=1",
+    ]
     out = tmp_path / "slow_adapter"
-    options = '{"learning_rate": 0.0001, "inner_steps": 3}'
-    assert (
-        main(["--experts", *experts, *tiny, "--adapter-options", options, "--out", str(out)]) == 0
-    )
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text("adaptation: {learning_rate: 0.0001, inner_steps: 3}\n")
+    assert main(["--recipe", str(recipe), *tiny, "--out", str(out)]) == 0
     settings = json.loads((out / "meta.json").read_text())
     assert settings["adaptation"]["learning_rate"] == 1e-4
     assert settings["adaptation"]["inner_steps"] == 3
-    assert "--adapter-options" in settings["provenance"]["command"]
+    assert settings["provenance"]["recipe"]["adaptation"]["inner_steps"] == 3
+    assert (out / "recipe.yaml").is_file()
     controller = make_controller(f"meta:{out}")
     assert controller.adapter.config.learning_rate == 1e-4
     for bad, message in [
-        ('{"learning_rte": 0.1}', "unknown --adapter-options learning_rte; valid: window"),
-        ('{"learning_rate": -1}', "invalid --adapter-options"),
-        ("[1]", "must be a JSON object"),
+        (
+            "adaptation.learning_rte=0.1",
+            "unknown adaptation setting(s) learning_rte; valid: window",
+        ),
+        ("adaptation.learning_rate=-1", "adaptation: learning rates must be positive"),
+        ("adaptation=[1]", "adaptation must be a mapping"),
+        ("reptile.inner_lr=0.1", "unknown reptile setting(s) inner_lr"),
+        ("iterations=5", "unknown recipe setting(s) iterations; valid: experts"),
     ]:
         target = tmp_path / "bad"
-        assert (
-            main(["--experts", *experts, *tiny, "--adapter-options", bad, "--out", str(target)])
-            == 2
-        )
+        assert main([*tiny, "--set", bad, "--out", str(target)]) == 2
         assert message in capsys.readouterr().err
         assert not target.exists()
 
@@ -138,15 +150,24 @@ def test_unknown_meta_model_names_the_choices():
         make_controller("meta:nothing")
 
 
-def test_fit_flags_reach_the_config_and_the_provenance_command(tiny_experts, tmp_path):
-    experts = [str(tiny_experts / "default"), str(tiny_experts / "slippery")]
+def test_the_recorded_recipe_remakes_the_model(tiny_experts, tmp_path):
+    experts = f"experts=[{tiny_experts / 'default'}, {tiny_experts / 'slippery'}]"
     out = tmp_path / "fitted"
-    fit = ["--joint-fit-steps", "3", "--joint-fit-lr", "0.001", "--fit-lr-decay", "linear"]
-    assert main(["--experts", *experts, "--iterations", "2", *fit, "--out", str(out)]) == 0
+    fit = ["reptile.joint_fit_steps=3", "reptile.joint_fit_learning_rate=0.001"]
+    sets = [experts, "reptile.outer_iterations=2", *fit, "reptile.fit_learning_rate_decay=linear"]
+    assert main([item for s in sets for item in ("--set", s)] + ["--out", str(out)]) == 0
     provenance = json.loads((out / "meta.json").read_text())["provenance"]
-    assert provenance["reptile"]["joint_fit_steps"] == 3
-    assert provenance["reptile"]["fit_learning_rate_decay"] == "linear"
-    assert " ".join(fit) in provenance["command"]
+    assert provenance["recipe"]["reptile"]["joint_fit_steps"] == 3
+    assert provenance["recipe"]["reptile"]["fit_learning_rate_decay"] == "linear"
+    assert provenance["command"] == (
+        f"python -m drake_metaloco.meta_train --recipe {out / 'recipe.yaml'} --out {out}"
+    )
+    again = tmp_path / "again"
+    assert main(["--recipe", str(out / "recipe.yaml"), "--out", str(again)]) == 0
+    first = MetaModel.load(out / "meta_model.pt")
+    second = MetaModel.load(again / "meta_model.pt")
+    torch.testing.assert_close(first.latents, second.latents)
+    assert (again / "recipe.yaml").read_text() == (out / "recipe.yaml").read_text()
 
 
 @pytest.fixture(scope="module")
@@ -202,7 +223,7 @@ def test_mirror_adds_the_mirrored_conditions_with_their_stances(
     default_data = TransitionDataset.load(tiny_experts / "default" / "dataset.npz")
     assert transitions[default_name] == 2 * len(default_data)  # flat ground: doubled
     assert transitions[mirrored_name] == transitions[amputation_name]
-    assert "--mirror" in settings["provenance"]["command"]
+    assert settings["provenance"]["recipe"]["mirror"] is True
 
 
 def test_meta_mpc_plans_in_the_box_of_the_chosen_condition(tiny_three_leg_meta_model):
@@ -236,11 +257,12 @@ def test_adaptation_can_be_switched_off_from_the_controller_spec(tiny_meta_model
 
 def test_pooled_training_writes_an_expert_of_all_conditions(tiny_experts, tmp_path):
     out = tmp_path / "pooled"
-    argv = ["--pooled", "--experts", str(tiny_experts / "default"), str(tiny_experts / "slippery")]
-    assert main([*argv, "--pooled-epochs", "2", "--out", str(out)]) == 0
+    experts = f"experts=[{tiny_experts / 'default'}, {tiny_experts / 'slippery'}]"
+    argv = ["--set", experts, "--set", "pooled=true", "--set", "pooled_epochs=2"]
+    assert main([*argv, "--out", str(out)]) == 0
     expert = json.loads((out / "expert.json").read_text())
     assert len(expert["training"]["transitions"]) == 2
-    assert "--pooled" in expert["training"]["command"]
+    assert expert["training"]["recipe"]["pooled"] is True
     controller = make_controller(f"expert:{out}")
     assert controller.model.config.latent_dim == 0
     EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller)).run(duration_s=0.1)

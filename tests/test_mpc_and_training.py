@@ -14,7 +14,8 @@ from drake_metaloco.blocks.controllers.mpc import MpcController
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
 from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
-from drake_metaloco.programs.train import TrainingConfig, TrainingError, default_mpc_config, train
+from drake_metaloco.programs.train import train
+from drake_metaloco.programs.train_recipe import TrainingConfig, TrainingError, default_mpc_config
 from drake_metaloco.scenario import load_scenario
 
 TINY_MPC = default_mpc_config("cem")
@@ -149,13 +150,20 @@ def test_train_command_reports_bad_input_with_exit_code_2(tmp_path):
             timeout=120,
         )
 
-    result = run("--condition", "moon", "--out", "x")
+    result = run("--set", "condition=moon", "--out", "x")
     assert result.returncode == 2 and "valid scenarios" in result.stderr
-    result = run("--action-half-range", "0.1", "0", "0.2", "--out", "x")
+    result = run("--set", "mpc.action_half_range=[0.1, 0, 0.2]", "--out", "x")
     assert result.returncode == 2 and "3 positive numbers" in result.stderr
+    result = run("--set", "epochs=5", "--out", "x")
+    assert (
+        result.returncode == 2
+        and "unknown recipe setting(s) epochs; valid: condition" in result.stderr
+    )
+    result = run("--set", "three_leg_stance=yes", "--out", "x")
+    assert result.returncode == 2 and "none, always, after-loss" in result.stderr
+    result = run("--recipe", "missing.yaml", "--out", "x")
+    assert result.returncode == 2 and "cannot read recipe missing.yaml" in result.stderr
     assert not (tmp_path / "x").exists()
-    result = run("--out", "empty", "--resume")
-    assert result.returncode == 2 and "nothing to resume" in result.stderr
     assert "Traceback" not in result.stderr
 
 
@@ -165,3 +173,29 @@ def test_corrupted_expert_gives_a_clear_error(tmp_path):
         make_controller(f"expert:{tmp_path}")
     with pytest.raises(ControllerError, match="no expert 'nobody'"):
         make_controller("expert:nobody")
+
+
+def test_the_same_command_continues_a_run_and_refuses_a_changed_recipe(tmp_path, capsys):
+    from drake_metaloco.programs.train import main
+
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text(
+        "episodes: 1\nrandom_episodes: 1\nepisode_duration_s: 0.2\nepochs_per_episode: 1\n"
+        "mpc: {planner_options: {population: 8, iterations: 1, horizon: 2}}\n"
+    )
+    out = tmp_path / "run"
+    assert main(["--recipe", str(recipe), "--out", str(out)]) == 0
+    saved = (out / "recipe.yaml").read_text()
+    assert "population: 8" in saved and "height_target: 0.175" in saved  # resolved
+    # Again, extended: it continues from the checkpoint.
+    assert main(["--recipe", str(recipe), "--set", "episodes=2", "--out", str(out)]) == 0
+    assert "3 episodes" in capsys.readouterr().out
+    # Another setting: refused, the run left as it was.
+    assert main(["--recipe", str(recipe), "--set", "seed=7", "--out", str(out)]) == 2
+    assert "another configuration" in capsys.readouterr().err
+    assert len((out / "training_log.csv").read_text().splitlines()) == 1 + 3
+    # The recorded recipe remakes the run.
+    expert = json.loads((out / "expert.json").read_text())
+    assert expert["training"]["command"] == (
+        f"python -m drake_metaloco.train --recipe {out / 'recipe.yaml'} --out {out}"
+    )

@@ -170,7 +170,7 @@ def test_an_amputated_lower_leg_never_touches_the_ground_after_its_start(leg, st
 def test_an_expert_told_of_the_loss_plans_in_the_stance_box_from_the_loss_on():
     from drake_metaloco.blocks.controllers.mpc import MpcController
     from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
-    from drake_metaloco.programs.train import default_mpc_config
+    from drake_metaloco.programs.train_recipe import default_mpc_config
     from drake_metaloco.scenario import AmputationConfig
 
     stance = tuple(float(v) for v in optimize_three_leg_stance("front_right").joint_positions)

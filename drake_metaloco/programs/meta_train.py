@@ -1,12 +1,15 @@
 """Meta-trains one forward model with a latent per condition (Reptile, Algorithm 3).
 
-    python -m drake_metaloco.meta_train --experts default slippery lateral_force damaged_motor \\
-        --out models/learned/meta/four_conditions
+    python -m drake_metaloco.meta_train --recipe recipes/meta/four_conditions.yaml --out runs/meta
+    python -m drake_metaloco.meta_train --set "experts=[default, slippery]" --out runs/tiny
 
-Reads each expert's transitions (`dataset.npz`, written by the training command), runs
-first-order Reptile with one condition latent per expert, and writes a meta-trained
-model usable as `--controller meta:DIR`: `meta_model.pt` (θ*, latents, condition names)
-and `meta.json` (MPC and adaptation settings, and what made it).
+The recipe (a `MetaTrainingRecipe` as YAML, `--set KEY=VALUE` over it) names the experts
+and the Reptile, adapter and planner settings. It reads each expert's transitions
+(`dataset.npz`, written by the training command), runs first-order Reptile with one
+condition latent per expert, and writes a meta-trained model usable as
+`--controller meta:DIR`: `meta_model.pt` (θ*, latents, condition names), `meta.json`
+(MPC and adaptation settings, and what made it) and the resolved `recipe.yaml`. With
+`pooled: true` it trains the pooled baseline instead, written as an expert.
 """
 
 from __future__ import annotations
@@ -18,13 +21,13 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any
 
 import torch
 from tqdm import tqdm
 
 from drake_metaloco import robot
-from drake_metaloco.blocks.controllers import set_torch_threads
+from drake_metaloco.blocks.controllers import DEFAULT_TORCH_THREADS, set_torch_threads
 from drake_metaloco.blocks.controllers.meta_adapter import META_CONFIG_FILE, META_MODEL_FILE
 from drake_metaloco.blocks.controllers.mpc import (
     EXPERT_CONFIG_FILE,
@@ -36,14 +39,66 @@ from drake_metaloco.blocks.controllers.mpc import (
 from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
 from drake_metaloco.learning.dataset import TransitionDataset
 from drake_metaloco.learning.meta.adaptation import AdaptationConfig
-from drake_metaloco.learning.meta.reptile import FitDecay, ReptileConfig, meta_train
+from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_train
 from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
-from drake_metaloco.programs.train import DATASET_FILE, git_commit
+from drake_metaloco.programs.artifacts import atomic_write_text, git_commit, portable_path
+from drake_metaloco.programs.recipes import (
+    RECIPE_FILE,
+    apply_overrides,
+    build,
+    check_fields,
+    read_recipe_file,
+    recipe_text,
+)
+from drake_metaloco.programs.train import DATASET_FILE
 
 
 class MetaTrainingError(ValueError):
     """Unknown experts, missing datasets or bad settings."""
+
+
+@dataclasses.dataclass
+class MetaTrainingRecipe:
+    """Every setting of a meta-training run (the module docstring says how it is given)."""
+
+    #: Shipped expert names or expert directories, one per condition.
+    experts: list[str] = dataclasses.field(default_factory=list)
+    #: Every expert's data mirrored left for right too: added to its own condition when its
+    #: scenario is symmetric, else as a condition NAME_mirrored.
+    mirror: bool = False
+    #: Instead of meta-training: one model with no latents on all the experts' data
+    #: pooled, written as an expert (the baseline of how much of the meta row is data).
+    pooled: bool = False
+    pooled_epochs: int = 60
+    reptile: ReptileConfig = dataclasses.field(default_factory=ReptileConfig)
+    adaptation: AdaptationConfig = dataclasses.field(default_factory=AdaptationConfig)
+    #: The meta controller's planner options, over the first expert's (e.g. fewer CEM
+    #: iterations, to leave time for the adapter).
+    planner_options: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.experts or len(set(self.experts)) != len(self.experts):
+            raise MetaTrainingError(f"need distinct experts, got {self.experts}")
+        if self.pooled_epochs < 1:
+            raise MetaTrainingError(f"pooled_epochs must be at least 1, got {self.pooled_epochs}")
+        if not isinstance(self.planner_options, dict):
+            raise MetaTrainingError(
+                f"planner_options must be a mapping, got {self.planner_options!r}"
+            )
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> MetaTrainingRecipe:
+        check_fields(cls, values)
+        values = dict(values)
+        values["reptile"] = build(ReptileConfig, values.get("reptile") or {}, "reptile")
+        values["adaptation"] = build(AdaptationConfig, values.get("adaptation") or {}, "adaptation")
+        if not isinstance(values.get("experts", []), list):
+            raise MetaTrainingError(f"experts must be a list of names, got {values['experts']!r}")
+        return build(cls, values)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
 
 
 def load_expert_datasets(experts: list[str]) -> tuple[list[TransitionDataset], list[Path]]:
@@ -167,50 +222,15 @@ def run_meta_training(
     wall_time = time.perf_counter() - start
     bar.n = config.outer_iterations
     bar.close()
+    recipe = MetaTrainingRecipe(
+        list(experts),
+        mirror,
+        reptile=config,
+        adaptation=adaptation,
+        planner_options=dict(planner_options or {}),
+    )
     provenance = {
-        "command": "python -m drake_metaloco.meta_train --experts "
-        + " ".join(experts)
-        + f" --iterations {config.outer_iterations} --inner-steps {config.inner_steps}"
-        f" --inner-optimizer {config.inner_optimizer} --inner-lr {config.inner_learning_rate}"
-        + (
-            f" --latent-lr {config.latent_learning_rate}"
-            if config.latent_learning_rate is not None
-            else ""
-        )
-        + f" --meta-step {config.meta_step} --latent-dim {config.latent_dim}"
-        + f" --loss-units {config.loss_units}"
-        + (" --condition-outputs" if config.condition_outputs else "")
-        + (" --mirror" if mirror else "")
-        + (
-            f" --joint-fit-steps {config.joint_fit_steps}"
-            f" --joint-fit-lr {config.joint_fit_learning_rate}"
-            if config.joint_fit_steps
-            else ""
-        )
-        + (
-            f" --latent-fit-steps {config.latent_fit_steps}"
-            f" --latent-fit-lr {config.latent_fit_learning_rate}"
-            if config.latent_fit_steps
-            else ""
-        )
-        + (
-            f" --fit-lr-decay {config.fit_learning_rate_decay}"
-            if config.fit_learning_rate_decay != "constant"
-            else ""
-        )
-        + f" --seed {config.seed}"
-        + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
-        + (
-            f" --adapter-options '{json.dumps(adapter_changes)}'"
-            if (adapter_changes := _changed_fields(adaptation, AdaptationConfig()))
-            else ""
-        )
-        + f" --out {out}",
-        "git_commit": commit,
-        "wall_time_s": round(wall_time, 1),
-        "experts": {name: _portable(path) for name, path in zip(experts, directories, strict=True)},
-        "transitions": {condition.name: len(condition.dataset) for condition in conditions},
-        "reptile": dataclasses.asdict(config),
+        **_provenance(recipe, out, commit, wall_time, directories, conditions),
         "evaluation": {
             key: value
             for key, value in meta_model.metadata.get("meta_training", {}).items()
@@ -255,7 +275,7 @@ def run_pooled_training(
     if len(set(experts)) != len(experts) or not experts:
         raise MetaTrainingError(f"need distinct experts, got {experts}")
     if epochs < 1:
-        raise MetaTrainingError(f"--pooled-epochs must be at least 1, got {epochs}")
+        raise MetaTrainingError(f"pooled_epochs must be at least 1, got {epochs}")
     datasets, directories = load_expert_datasets(experts)
     conditions = expert_conditions(experts, datasets, directories, mirror)
     _, mpc_config = load_expert(directories[0])
@@ -278,17 +298,16 @@ def run_pooled_training(
         model, pooled, epochs=epochs, generator=torch.Generator().manual_seed(seed)
     )
     wall_time = time.perf_counter() - start
+    recipe = MetaTrainingRecipe(
+        list(experts),
+        mirror,
+        pooled=True,
+        pooled_epochs=epochs,
+        reptile=ReptileConfig(seed=seed),
+        planner_options=dict(planner_options or {}),
+    )
     provenance = {
-        "command": "python -m drake_metaloco.meta_train --pooled --experts "
-        + " ".join(experts)
-        + f" --pooled-epochs {epochs} --seed {seed}"
-        + (" --mirror" if mirror else "")
-        + (f" --planner-options '{json.dumps(planner_options)}'" if planner_options else "")
-        + f" --out {out}",
-        "git_commit": commit,
-        "wall_time_s": round(wall_time, 1),
-        "experts": {name: _portable(path) for name, path in zip(experts, directories, strict=True)},
-        "transitions": {condition.name: len(condition.dataset) for condition in conditions},
+        **_provenance(recipe, out, commit, wall_time, directories, conditions),
         "train_loss": losses["train_loss"],
         "heldout_loss": losses["heldout_loss"],
     }
@@ -298,19 +317,11 @@ def run_pooled_training(
     return provenance
 
 
-def _portable(path: Path) -> str:
-    """A path relative to the working directory where it lies below it (no machine paths)."""
-    try:
-        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
-
-
 def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> MpcConfig:
     """`mpc_config` with `options` merged over its planner options, checked by building
     the planner once."""
     if not isinstance(options, dict):
-        raise MetaTrainingError(f"--planner-options must be a JSON object, got {options!r}")
+        raise MetaTrainingError(f"planner_options must be a mapping, got {options!r}")
     settings = mpc_config.to_dict()
     settings["planner_options"] = {**settings["planner_options"], **options}
     try:
@@ -322,168 +333,80 @@ def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> Mpc
             indices=REWARD_INDICES,
         )
     except (TypeError, ValueError) as error:
-        raise MetaTrainingError(f"invalid --planner-options {options}: {error}") from None
+        raise MetaTrainingError(f"invalid planner_options {options}: {error}") from None
     return merged
 
 
-def adaptation_config(options: dict[str, Any] | None) -> AdaptationConfig:
-    """The adapter's settings: `options` (JSON from --adapter-options) over the defaults."""
-    if options is None:
-        return AdaptationConfig()
-    if not isinstance(options, dict):
-        raise MetaTrainingError(f"--adapter-options must be a JSON object, got {options!r}")
-    valid = [field.name for field in dataclasses.fields(AdaptationConfig)]
-    unknown = sorted(set(options) - set(valid))
-    if unknown:
-        raise MetaTrainingError(
-            f"unknown --adapter-options {', '.join(unknown)}; valid: {', '.join(valid)}"
-        )
-    try:
-        return AdaptationConfig(**options)
-    except (TypeError, ValueError) as error:
-        raise MetaTrainingError(f"invalid --adapter-options {options}: {error}") from None
-
-
-def _changed_fields(value: Any, default: Any) -> dict[str, Any]:
-    """The fields of dataclass `value` that differ from `default`'s."""
+def _provenance(
+    recipe: MetaTrainingRecipe,
+    out: Path,
+    commit: str,
+    wall_time: float,
+    directories: list[Path],
+    conditions: list[Condition],
+) -> dict[str, Any]:
+    """What made a model: its resolved recipe (also written beside it as recipe.yaml), the
+    command that remakes it, the code, the time and the data it took."""
+    atomic_write_text(out / RECIPE_FILE, recipe_text(recipe.to_dict()))
     return {
-        field.name: getattr(value, field.name)
-        for field in dataclasses.fields(value)
-        if getattr(value, field.name) != getattr(default, field.name)
+        "command": f"python -m drake_metaloco.meta_train --recipe {out / RECIPE_FILE} --out {out}",
+        "recipe": recipe.to_dict(),
+        "git_commit": commit,
+        "wall_time_s": round(wall_time, 1),
+        "experts": {
+            name: portable_path(path)
+            for name, path in zip(recipe.experts, directories, strict=True)
+        },
+        "transitions": {condition.name: len(condition.dataset) for condition in conditions},
     }
+
+
+def run_recipe(recipe: MetaTrainingRecipe, out: Path) -> tuple[dict[str, Any], str]:
+    """Runs a recipe; returns its provenance and a line saying what it wrote."""
+    if recipe.pooled:
+        provenance = run_pooled_training(
+            recipe.experts,
+            out,
+            epochs=recipe.pooled_epochs,
+            seed=recipe.reptile.seed,
+            mirror=recipe.mirror,
+            planner_options=recipe.planner_options,
+        )
+        return provenance, f"pooled model (held-out loss {provenance['heldout_loss']:.4f}) in {out}"
+    provenance = run_meta_training(
+        recipe.experts,
+        out,
+        recipe.reptile,
+        adaptation=recipe.adaptation,
+        planner_options=recipe.planner_options,
+        mirror=recipe.mirror,
+    )
+    return provenance, f"meta-trained model in {out / META_MODEL_FILE}"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    parser.add_argument("--recipe", type=Path, help="a meta-training recipe (YAML; see recipes/)")
     parser.add_argument(
-        "--experts",
-        nargs="+",
-        required=True,
-        help="shipped expert names or expert directories, one per condition",
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a recipe setting over the file, e.g. reptile.outer_iterations=20000",
     )
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--iterations", type=int, default=5000, help="outer iterations")
-    parser.add_argument("--inner-steps", type=int, default=10)
-    parser.add_argument("--inner-optimizer", choices=("sgd", "adam"), default="adam")
-    parser.add_argument("--inner-lr", type=float, default=1e-3, help="inner learning rate")
-    parser.add_argument(
-        "--latent-lr",
-        type=float,
-        default=None,
-        help="inner learning rate of the condition latents (default: --inner-lr)",
-    )
-    parser.add_argument("--meta-step", type=float, default=0.3, help="β, decayed linearly")
-    parser.add_argument("--latent-dim", type=int, default=10)
-    parser.add_argument(
-        "--loss-units",
-        choices=("pooled", "condition"),
-        default="pooled",
-        help="measure each condition's error in the shared normalisation (pooled, the "
-        "authors') or in the condition's own spread per state entry (condition)",
-    )
-    parser.add_argument(
-        "--condition-outputs",
-        action="store_true",
-        help="give each condition its own output normalisation (its Δs mean and spread), "
-        "stored with its latent",
-    )
-    parser.add_argument(
-        "--joint-fit-steps",
-        type=int,
-        default=0,
-        help="after the outer loop, train θ* and the latents together for this many Adam "
-        "steps, the conditions in turn (default 0: θ* as Reptile left it)",
-    )
-    parser.add_argument("--joint-fit-lr", type=float, default=1e-4)
-    parser.add_argument(
-        "--latent-fit-steps",
-        type=int,
-        default=0,
-        help="after the outer loop, fit each condition's latent to the frozen θ* with this "
-        "many Adam steps (default 0: keep the latents the inner loops left)",
-    )
-    parser.add_argument("--latent-fit-lr", type=float, default=0.01)
-    parser.add_argument(
-        "--fit-lr-decay",
-        choices=get_args(FitDecay),
-        default="constant",
-        help="the joint and latent fits' learning rate: constant, or linearly to zero",
-    )
-    parser.add_argument(
-        "--mirror",
-        action="store_true",
-        help="add every expert's data mirrored left for right: to its own condition when "
-        "its scenario is symmetric, else as a condition NAME_mirrored",
-    )
-    parser.add_argument(
-        "--pooled",
-        action="store_true",
-        help="instead of meta-training: one model with no latents on all the experts' data "
-        "pooled, written as an expert (the baseline of how much of the meta row is data)",
-    )
-    parser.add_argument("--pooled-epochs", type=int, default=60)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--planner-options",
-        type=json.loads,
-        default=None,
-        help="the meta controller's planner options as JSON, merged over the first expert's,"
-        " e.g. '{\"iterations\": 3}'",
-    )
-    parser.add_argument(
-        "--adapter-options",
-        type=json.loads,
-        default=None,
-        help="the meta-adapter's settings (AdaptationConfig fields) as JSON, over the "
-        "defaults, e.g. '{\"learning_rate\": 1e-4}'",
-    )
-    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", type=Path, required=True, help="the model's directory")
     args = parser.parse_args(argv)
-    set_torch_threads(args.threads)
+    set_torch_threads(DEFAULT_TORCH_THREADS)
     try:
-        if args.pooled:
-            provenance = run_pooled_training(
-                args.experts,
-                args.out,
-                epochs=args.pooled_epochs,
-                seed=args.seed,
-                mirror=args.mirror,
-                planner_options=args.planner_options,
-            )
-            done = f"pooled model (held-out loss {provenance['heldout_loss']:.4f}) in {args.out}"
-        else:
-            config = ReptileConfig(
-                outer_iterations=args.iterations,
-                inner_steps=args.inner_steps,
-                inner_optimizer=args.inner_optimizer,
-                inner_learning_rate=args.inner_lr,
-                latent_learning_rate=args.latent_lr,
-                meta_step=args.meta_step,
-                latent_dim=args.latent_dim,
-                loss_units=args.loss_units,
-                condition_outputs=args.condition_outputs,
-                joint_fit_steps=args.joint_fit_steps,
-                joint_fit_learning_rate=args.joint_fit_lr,
-                latent_fit_steps=args.latent_fit_steps,
-                latent_fit_learning_rate=args.latent_fit_lr,
-                fit_learning_rate_decay=args.fit_lr_decay,
-                seed=args.seed,
-            )
-            provenance = run_meta_training(
-                args.experts,
-                args.out,
-                config,
-                adaptation=adaptation_config(args.adapter_options),
-                planner_options=args.planner_options,
-                mirror=args.mirror,
-            )
-            done = f"meta-trained model in {args.out / META_MODEL_FILE}"
+        values = apply_overrides(read_recipe_file(args.recipe), args.set)
+        recipe = MetaTrainingRecipe.from_dict(values)
+        provenance, done = run_recipe(recipe, args.out)
     except (MetaTrainingError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    print(f"{', '.join(args.experts)}: {provenance['wall_time_s']:.0f} s; wrote the {done}")
+    print(f"{', '.join(recipe.experts)}: {provenance['wall_time_s']:.0f} s; wrote the {done}")
     return 0
 
 

@@ -1,28 +1,27 @@
 """Trains an expert for one condition with model-based RL (the paper's Algorithm 1).
 
-    python -m drake_metaloco.train --condition default --episodes 80 --out runs/default
-    python -m drake_metaloco.train --out runs/default --resume
+    python -m drake_metaloco.train --recipe recipes/experts/default.yaml --out runs/default
+    python -m drake_metaloco.train --out runs/tiny --set condition=slippery --set episodes=5
 
-First `--random-episodes` episodes with the `random` controller; then, for each episode,
+The recipe (a `TrainingConfig` as YAML, `--set KEY=VALUE` over it) says everything:
+first `random_episodes` episodes with the `random` controller; then, for each episode,
 the forward model is retrained on all data and a 10 s MPC episode in the scenario's
 diagram adds its transitions. After every episode the run is checkpointed (model,
-optimiser, dataset, random state, log), so `--resume` continues exactly where an
-interrupted run stopped. The output directory is an expert: `model.pt` + `expert.json`,
-usable as `--controller expert:DIR`.
+optimiser, dataset, random state, log); run the same command again and it continues
+where it stopped (`--set episodes=N` extends a finished run; any other change is
+refused). The output directory is an expert: `model.pt` + `expert.json` + the resolved
+`recipe.yaml`, usable as `--controller expert:DIR`.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import io
 import json
 import os
-import subprocess
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -49,11 +48,22 @@ from drake_metaloco.learning.models.forward_model import (
     fit_forward_model,
 )
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
-from drake_metaloco.learning.planning.reward import WalkingReward
+from drake_metaloco.programs.artifacts import atomic_torch_save, atomic_write_text, git_commit
+from drake_metaloco.programs.recipes import (
+    RECIPE_FILE,
+    RecipeError,
+    apply_overrides,
+    read_recipe_file,
+    recipe_text,
+)
+from drake_metaloco.programs.train_recipe import (
+    TrainingConfig,
+    TrainingError,
+)
 from drake_metaloco.scenario import ScenarioError, load_scenario
 
 CHECKPOINT_FILE = "checkpoint.pt"
-CONFIG_FILE = "training_config.json"
+CONFIG_FILE = RECIPE_FILE
 LOG_FILE = "training_log.csv"
 DATASET_FILE = "dataset.npz"
 CURVE_FILE = "learning_curve.png"
@@ -74,115 +84,6 @@ LOG_COLUMNS = (
     "episode_wall_time_s",
     "total_wall_time_s",
 )
-
-PLANNER_BUDGETS = {  # equal model evaluations per step: 10 000 rows
-    "cem": {"population": 250, "iterations": 4, "horizon": 10},
-    "random_shooting": {"num_sequences": 1000, "horizon": 10},
-    "mppi": {"num_sequences": 1000, "horizon": 10, "iterations": 1},
-}
-
-
-class TrainingError(ValueError):
-    """Bad arguments, or a checkpoint that does not belong to this run."""
-
-
-DEFAULT_EPISODES = 80
-
-
-@dataclasses.dataclass
-class TrainingConfig:
-    condition: str = "default"
-    episodes: int = DEFAULT_EPISODES
-    random_episodes: int = 20
-    episode_duration_s: float = 10.0
-    seed: int = 0
-    epochs_per_episode: int = 5
-    batch_size: int = 256
-    learning_rate: float = 1e-3
-    heldout_fraction: float = 0.1
-    mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
-    # Fine-tuning: start from this expert's weights (a shipped name or a directory) and,
-    # with `init_data`, from its dataset too.
-    init_from: str | None = None
-    init_data: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> TrainingConfig:
-        values = dict(values)
-        values["mpc"] = MpcConfig.from_dict(values.get("mpc", {}))
-        return cls(**values)
-
-
-DEFAULT_REWARD_OPTIONS = {"height_target": robot.WALKING_BASE_HEIGHT_M}
-
-
-def default_mpc_config(
-    planner: str = "cem",
-    *,
-    constrained: bool = True,
-    reward_options: dict[str, Any] | None = None,
-    action_half_range: Sequence[float] | None = None,
-    nominal_joint_positions: Sequence[float] | None = None,
-    stance_after_loss: Sequence[float] | None = None,
-) -> MpcConfig:
-    """The MPC that training uses unless told otherwise (see the README for why)."""
-    if planner not in PLANNER_BUDGETS:
-        raise TrainingError(f"unknown planner {planner!r}; valid: {', '.join(PLANNER_BUDGETS)}")
-    try:
-        config = MpcConfig.from_dict(
-            {
-                "planner": planner,
-                "planner_options": dict(PLANNER_BUDGETS[planner]),
-                "reward_options": DEFAULT_REWARD_OPTIONS | (reward_options or {}),
-                "constrained": constrained,
-                "action_half_range": action_half_range,
-                "nominal_joint_positions": nominal_joint_positions,
-                "stance_after_loss": stance_after_loss,
-            }
-        )
-    except ValueError as error:
-        raise TrainingError(str(error)) from None
-    valid = sorted(
-        f.name
-        for f in dataclasses.fields(WalkingReward)
-        if f.init and f.name != "indices" and not f.name.startswith("_")
-    )
-    unknown = sorted(set(config.reward_options) - set(valid))
-    if unknown:
-        raise TrainingError(
-            f"unknown --reward options {', '.join(unknown)}; valid: {', '.join(valid)}"
-        )
-    try:
-        make_reward(config, REWARD_INDICES)
-    except (TypeError, ValueError) as error:
-        raise TrainingError(f"invalid --reward options: {error}") from None
-    return config
-
-
-def _three_leg_stance(scenario) -> list[float]:
-    """The optimised stance for the one lower leg the scenario amputates (at any time)."""
-    from drake_metaloco.programs.stance import optimize_three_leg_stance
-
-    legs = [a.leg for a in scenario.amputations]
-    if len(legs) != 1:
-        raise TrainingError("--three-leg-stance needs a condition with one leg amputated")
-    return [float(v) for v in optimize_three_leg_stance(legs[0]).joint_positions]
-
-
-def git_commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).parent,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def episode_reward(log: EpisodeLog, reward_config: MpcConfig) -> float:
@@ -313,7 +214,7 @@ class Trainer:
             "git_commits": self.git_commits,
             "dataset_episodes": self.dataset.num_episodes,
         }
-        _atomic_torch_save(checkpoint, self.out / CHECKPOINT_FILE)
+        atomic_torch_save(checkpoint, self.out / CHECKPOINT_FILE)
         self._write_log()
         self._write_expert()
 
@@ -359,7 +260,7 @@ class Trainer:
         writer = csv.DictWriter(buffer, fieldnames=LOG_COLUMNS)
         writer.writeheader()
         writer.writerows(self.rows)
-        _atomic_write_text(self.out / LOG_FILE, buffer.getvalue())
+        atomic_write_text(self.out / LOG_FILE, buffer.getvalue())
 
     def _write_expert(self) -> None:
         metadata = {
@@ -373,10 +274,8 @@ class Trainer:
         expert = {
             "mpc": self.config.mpc.to_dict(),
             "training": {
-                "command": "python -m drake_metaloco.train "
-                + " ".join(
-                    f"{flag} {value}".strip() for flag, value in self._command_flags().items()
-                ),
+                "command": f"python -m drake_metaloco.train --recipe {self.out / RECIPE_FILE} "
+                f"--out {self.out}",
                 "config": self.config.to_dict(),
                 "git_commit": self.git_commits[0],
                 "git_commits_of_resumed_parts": self.git_commits[1:],
@@ -388,37 +287,7 @@ class Trainer:
                 "last_10_mpc_falls": sum(bool(r["fell"]) for r in mpc_rows[-10:]),
             },
         }
-        previous = self.out / EXPERT_CONFIG_FILE
-        if previous.is_file():  # keep an evaluation written by the evaluation command
-            evaluation = json.loads(previous.read_text()).get("evaluation")
-            if evaluation is not None:
-                expert["evaluation"] = evaluation
-        _atomic_write_text(previous, json.dumps(expert, indent=2) + "\n")
-
-    def _command_flags(self) -> dict[str, Any]:
-        flags = {
-            "--condition": self.config.condition,
-            "--episodes": self.config.episodes,
-            "--random-episodes": self.config.random_episodes,
-            "--episode-duration": self.config.episode_duration_s,
-            "--seed": self.config.seed,
-            "--epochs": self.config.epochs_per_episode,
-            "--planner": self.config.mpc.planner,
-            "--reward": "'" + json.dumps(self.config.mpc.reward_options) + "'",
-        }
-        if self.config.mpc.action_half_range is not None:
-            flags["--action-half-range"] = " ".join(map(str, self.config.mpc.action_half_range))
-        if self.config.mpc.nominal_joint_positions is not None:
-            flags["--three-leg-stance"] = ""
-        if self.config.mpc.stance_after_loss is not None:
-            flags["--three-leg-stance"] = "after-loss"
-        if self.config.init_from is not None:
-            flags["--init-from"] = self.config.init_from
-        if self.config.init_data:
-            flags["--init-data"] = ""
-        if not self.config.mpc.constrained:
-            flags["--unconstrained"] = ""
-        return flags | {"--out": str(self.out)}
+        atomic_write_text(self.out / EXPERT_CONFIG_FILE, json.dumps(expert, indent=2) + "\n")
 
     def plot_learning_curve(self) -> None:
         import matplotlib
@@ -454,18 +323,6 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    temporary = path.with_name(path.name + ".tmp")
-    temporary.write_text(text)
-    os.replace(temporary, path)
-
-
-def _atomic_torch_save(value: Any, path: Path) -> None:
-    temporary = path.with_name(path.name + ".tmp")
-    torch.save(value, temporary)
-    os.replace(temporary, path)
-
-
 def train(
     config: TrainingConfig, out: Path, *, resume: bool = False, progress: bool = True
 ) -> Trainer:
@@ -477,7 +334,7 @@ def train(
             raise TrainingError(f"nothing to resume in {out}: no {CHECKPOINT_FILE}")
     elif (out / CHECKPOINT_FILE).is_file():
         raise TrainingError(f"{out} already holds a run; pass --resume or choose a new --out")
-    _atomic_write_text(config_path, json.dumps(config.to_dict(), indent=2) + "\n")
+    atomic_write_text(config_path, recipe_text(config.to_dict()))
     trainer = Trainer(config, out)
     if resume:
         trainer.load_checkpoint()
@@ -513,102 +370,35 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--condition", default="default", help="the scenario to train in")
+    parser.add_argument("--recipe", type=Path, help="a training recipe (YAML; see recipes/)")
     parser.add_argument(
-        "--episodes",
-        type=int,
-        help=f"MPC episodes (default {DEFAULT_EPISODES}; with --resume: extends the run to this)",
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a recipe setting over the file, e.g. episodes=100 or mpc.planner=icem",
     )
-    parser.add_argument("--random-episodes", type=int, default=20)
-    parser.add_argument("--episode-duration", type=float, default=10.0)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--planner", default="cem", help=", ".join(PLANNER_BUDGETS))
-    parser.add_argument(
-        "--unconstrained",
-        action="store_true",
-        help="sample uniformly in the action box (the paper's ablation)",
-    )
-    parser.add_argument(
-        "--reward",
-        type=json.loads,
-        default=None,
-        help="reward weights and scales as JSON, e.g. '{\"velocity_scale\": 0.35}'",
-    )
-    parser.add_argument(
-        "--action-half-range",
-        type=float,
-        nargs=3,
-        metavar=("HIP_ROLL", "HIP_PITCH", "KNEE"),
-        default=None,
-        help="joint-target box around the nominal pose, rad (default: the authors' "
-        f"{' '.join(map(str, robot.ACTION_HALF_RANGE))})",
-    )
-    parser.add_argument(
-        "--three-leg-stance",
-        nargs="?",
-        const="always",
-        choices=("always", "after-loss"),
-        help="centre the action box on the stance that maximises the support margin "
-        "without the condition's amputated lower leg (python -m drake_metaloco.stance): "
-        "always, or after-loss (the nominal pose until the leg is lost, told by the "
-        "scenario's amputation block)",
-    )
-    parser.add_argument(
-        "--init-from",
-        metavar="EXPERT",
-        help="fine-tune: start from this expert's weights (a shipped name or a directory)",
-    )
-    parser.add_argument(
-        "--init-data", action="store_true", help="with --init-from: start from its dataset too"
-    )
-    parser.add_argument("--epochs", type=int, default=5, help="epochs after each episode")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument("--out", type=Path, required=True, help="the run's directory")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     return parser
+
+
+def recipe_for(recipe: Path | None, overrides: list[str], out: Path) -> tuple[TrainingConfig, bool]:
+    """The resolved recipe of a run in `out`, and whether it continues one there: with no
+    recipe file, a run already in `out` continues under its own recipe."""
+    resume = (out / CHECKPOINT_FILE).is_file()
+    source = out / CONFIG_FILE if resume and recipe is None else recipe
+    values = apply_overrides(read_recipe_file(source), overrides)
+    return TrainingConfig.from_dict(values).resolved(), resume
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     set_torch_threads(args.threads)
     try:
-        if args.resume and (args.out / CONFIG_FILE).is_file():
-            config = TrainingConfig.from_dict(json.loads((args.out / CONFIG_FILE).read_text()))
-            if args.episodes is not None:  # extends (or shortens) the run
-                config.episodes = args.episodes
-        else:
-            args.episodes = DEFAULT_EPISODES if args.episodes is None else args.episodes
-            if args.episodes < 0 or args.random_episodes < 1:
-                raise TrainingError("need --episodes >= 0 and --random-episodes >= 1")
-            scenario = load_scenario(args.condition)  # validates the name
-            if args.init_data and args.init_from is None:
-                raise TrainingError("--init-data needs --init-from")
-            config = TrainingConfig(
-                condition=args.condition,
-                episodes=args.episodes,
-                random_episodes=args.random_episodes,
-                episode_duration_s=args.episode_duration,
-                seed=args.seed,
-                epochs_per_episode=args.epochs,
-                mpc=default_mpc_config(
-                    args.planner,
-                    constrained=not args.unconstrained,
-                    reward_options=args.reward,
-                    action_half_range=args.action_half_range,
-                    nominal_joint_positions=(
-                        _three_leg_stance(scenario) if args.three_leg_stance == "always" else None
-                    ),
-                    stance_after_loss=(
-                        _three_leg_stance(scenario)
-                        if args.three_leg_stance == "after-loss"
-                        else None
-                    ),
-                ),
-                init_from=args.init_from,
-                init_data=args.init_data,
-            )
-        trainer = train(config, args.out, resume=args.resume)
-    except (TrainingError, ScenarioError) as error:
+        config, resume = recipe_for(args.recipe, args.set, args.out)
+        trainer = train(config, args.out, resume=resume)
+    except (TrainingError, ScenarioError, RecipeError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     mpc_rows = [row for row in trainer.rows if row["controller"] == "mpc"][-10:]

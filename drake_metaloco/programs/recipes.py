@@ -1,0 +1,107 @@
+"""Typed recipes: a training program's settings as one YAML file plus `--set` overrides.
+
+A recipe is a dataclass (the program's config); its YAML file holds any subset of the
+fields, nested dataclasses as mappings, and unknown keys are refused with the valid
+ones listed. `--set key=value` (dotted keys for nested fields, the value read as YAML)
+goes over the file. The resolved recipe is what a model folder records, so re-running
+it remakes the model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+RECIPE_FILE = "recipe.yaml"
+
+
+class RecipeError(ValueError):
+    """A recipe file or override that cannot be read, or names an unknown setting."""
+
+
+def read_recipe_file(path: Path | None) -> dict[str, Any]:
+    """The mapping a recipe file holds ({} for no file)."""
+    if path is None:
+        return {}
+    try:
+        values = yaml.safe_load(Path(path).read_text())
+    except OSError as error:
+        raise RecipeError(f"cannot read recipe {path}: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        raise RecipeError(f"recipe {path} is not valid YAML: {error}") from None
+    if values is None:
+        return {}
+    if not isinstance(values, dict):
+        raise RecipeError(
+            f"recipe {path} must be a mapping of settings, got {type(values).__name__}"
+        )
+    return values
+
+
+def apply_overrides(values: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
+    """`values` with each `key.sub=value` override set (the value parsed as YAML)."""
+    result = _copy(values)
+    for item in overrides:
+        key, equals, text = item.partition("=")
+        if not equals or not key:
+            raise RecipeError(f"--set needs KEY=VALUE, got {item!r}")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise RecipeError(f"--set {key}: not a YAML value: {error}") from None
+        *parents, leaf = key.split(".")
+        target = result
+        for parent in parents:
+            child = target.setdefault(parent, {})
+            if not isinstance(child, dict):
+                raise RecipeError(f"--set {key}: {parent} is not a group of settings")
+            target = child
+        target[leaf] = value
+    return result
+
+
+def check_fields(schema: type, values: dict[str, Any], where: str = "recipe") -> None:
+    """Raises RecipeError for keys that are not init fields of the dataclass `schema`."""
+    if not isinstance(values, dict):
+        raise RecipeError(f"{where} must be a mapping, got {values!r}")
+    valid = [field.name for field in dataclasses.fields(schema) if field.init]
+    unknown = sorted(set(values) - set(valid))
+    if unknown:
+        raise RecipeError(
+            f"unknown {where} setting(s) {', '.join(unknown)}; valid: {', '.join(valid)}"
+        )
+
+
+def build(schema: type, values: dict[str, Any], where: str = "recipe") -> Any:
+    """`schema(**values)` after `check_fields`, its own validation errors as RecipeError."""
+    check_fields(schema, values, where)
+    try:
+        return schema(**values)
+    except (TypeError, ValueError) as error:
+        raise RecipeError(f"{where}: {error}") from None
+
+
+def recipe_text(values: dict[str, Any]) -> str:
+    """The YAML of a resolved recipe, in field order."""
+    return yaml.safe_dump(_plain(values), sort_keys=False, default_flow_style=None, width=100)
+
+
+def _copy(values: Any) -> Any:
+    if isinstance(values, dict):
+        return {key: _copy(value) for key, value in values.items()}
+    if isinstance(values, list | tuple):
+        return [_copy(value) for value in values]
+    return values
+
+
+def _plain(values: Any) -> Any:
+    """Tuples as lists, so that the YAML has no Python tags."""
+    if isinstance(values, dict):
+        return {key: _plain(value) for key, value in values.items()}
+    if isinstance(values, list | tuple):
+        return [_plain(value) for value in values]
+    return values

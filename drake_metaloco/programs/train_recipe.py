@@ -1,0 +1,167 @@
+"""The training recipe: every setting of an expert's run, and the MPC training uses."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+from drake_metaloco import robot
+from drake_metaloco.blocks.observation import REWARD_INDICES
+from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
+from drake_metaloco.learning.planning.reward import WalkingReward
+from drake_metaloco.programs.recipes import build, check_fields
+from drake_metaloco.scenario import load_scenario
+
+PLANNER_BUDGETS = {  # RS, CEM, MPPI at equal model evaluations per step: 10 000 rows
+    "cem": {"population": 250, "iterations": 4, "horizon": 10},
+    "random_shooting": {"num_sequences": 1000, "horizon": 10},
+    "mppi": {"num_sequences": 1000, "horizon": 10, "iterations": 1},
+    "icem": {"population": 100, "iterations": 3, "horizon": 10},  # ~2 400 rows
+}
+
+
+class TrainingError(ValueError):
+    """Bad arguments, or a checkpoint that does not belong to this run."""
+
+
+DEFAULT_EPISODES = 80
+THREE_LEG_STANCES = ("none", "always", "after-loss")
+
+
+@dataclasses.dataclass
+class TrainingConfig:
+    """A training recipe: every setting of a run (see the module docstring)."""
+
+    condition: str = "default"
+    episodes: int = DEFAULT_EPISODES
+    random_episodes: int = 20
+    episode_duration_s: float = 10.0
+    seed: int = 0
+    epochs_per_episode: int = 5
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    heldout_fraction: float = 0.1
+    mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
+    # Fine-tuning: start from this expert's weights (a shipped name or a directory) and,
+    # with `init_data`, from its dataset too.
+    init_from: str | None = None
+    init_data: bool = False
+    # Centre the action box on the stance that maximises the support margin without the
+    # condition's amputated lower leg (`python -m drake_metaloco.stance`): always, or
+    # after-loss (the nominal pose until the leg is lost, told by the amputation block).
+    # `resolved()` writes the angles into `mpc`.
+    three_leg_stance: str = "none"
+
+    def __post_init__(self) -> None:
+        if self.episodes < 0 or self.random_episodes < 1:
+            raise TrainingError("need episodes >= 0 and random_episodes >= 1")
+        if self.init_data and self.init_from is None:
+            raise TrainingError("init_data needs init_from")
+        if self.three_leg_stance not in THREE_LEG_STANCES:
+            raise TrainingError(
+                f"three_leg_stance must be one of {', '.join(THREE_LEG_STANCES)}, "
+                f"got {self.three_leg_stance!r}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> TrainingConfig:
+        """A recipe from any subset of the fields: the rest are the defaults, the MPC's
+        planner options those of its planner's budget (`PLANNER_BUDGETS`)."""
+        check_fields(cls, values)
+        values = dict(values)
+        mpc = values.get("mpc") or {}
+        check_fields(MpcConfig, mpc, "mpc")
+        mpc = dict(mpc)
+        base = default_mpc_config(mpc.get("planner", "cem")).to_dict()
+        reward_options = mpc.get("reward_options") or {}
+        if not isinstance(reward_options, dict):
+            raise TrainingError(f"mpc.reward_options must be a mapping, got {reward_options!r}")
+        mpc["reward_options"] = base["reward_options"] | reward_options
+        try:
+            values["mpc"] = _checked_mpc_config(MpcConfig.from_dict(base | mpc))
+        except ValueError as error:
+            raise TrainingError(f"mpc: {error}") from None
+        config = build(cls, values)
+        load_scenario(config.condition)  # the name must exist
+        return config
+
+    def resolved(self) -> TrainingConfig:
+        """The recipe with the three-legged stance's joint angles filled in."""
+        if self.three_leg_stance == "none":
+            return self
+        field = (
+            "nominal_joint_positions" if self.three_leg_stance == "always" else "stance_after_loss"
+        )
+        if getattr(self.mpc, field) is not None:
+            return self
+        stance = tuple(_three_leg_stance(load_scenario(self.condition)))
+        return dataclasses.replace(self, mpc=dataclasses.replace(self.mpc, **{field: stance}))
+
+
+DEFAULT_REWARD_OPTIONS = {"height_target": robot.WALKING_BASE_HEIGHT_M}
+
+
+def default_mpc_config(
+    planner: str = "cem",
+    *,
+    constrained: bool = True,
+    reward_options: dict[str, Any] | None = None,
+    action_half_range: Sequence[float] | None = None,
+    nominal_joint_positions: Sequence[float] | None = None,
+    stance_after_loss: Sequence[float] | None = None,
+) -> MpcConfig:
+    """The MPC that training uses unless told otherwise (see the README for why)."""
+    if planner not in PLANNER_BUDGETS:
+        raise TrainingError(f"unknown planner {planner!r}; valid: {', '.join(PLANNER_BUDGETS)}")
+    try:
+        config = MpcConfig.from_dict(
+            {
+                "planner": planner,
+                "planner_options": dict(PLANNER_BUDGETS[planner]),
+                "reward_options": DEFAULT_REWARD_OPTIONS | (reward_options or {}),
+                "constrained": constrained,
+                "action_half_range": action_half_range,
+                "nominal_joint_positions": nominal_joint_positions,
+                "stance_after_loss": stance_after_loss,
+            }
+        )
+    except ValueError as error:
+        raise TrainingError(str(error)) from None
+    return _checked_mpc_config(config)
+
+
+def _checked_mpc_config(config: MpcConfig) -> MpcConfig:
+    """`config` if its planner and reward options are valid, else TrainingError."""
+    if config.planner not in PLANNER_BUDGETS:
+        raise TrainingError(
+            f"unknown planner {config.planner!r}; valid: {', '.join(PLANNER_BUDGETS)}"
+        )
+    valid = sorted(
+        f.name
+        for f in dataclasses.fields(WalkingReward)
+        if f.init and f.name != "indices" and not f.name.startswith("_")
+    )
+    unknown = sorted(set(config.reward_options) - set(valid))
+    if unknown:
+        raise TrainingError(
+            f"unknown reward options {', '.join(unknown)}; valid: {', '.join(valid)}"
+        )
+    try:
+        make_reward(config, REWARD_INDICES)
+    except (TypeError, ValueError) as error:
+        raise TrainingError(f"invalid reward options: {error}") from None
+    return config
+
+
+def _three_leg_stance(scenario) -> list[float]:
+    """The optimised stance for the one lower leg the scenario amputates (at any time)."""
+    from drake_metaloco.programs.stance import optimize_three_leg_stance
+
+    legs = [a.leg for a in scenario.amputations]
+    if len(legs) != 1:
+        raise TrainingError("three_leg_stance needs a condition with one leg amputated")
+    return [float(v) for v in optimize_three_leg_stance(legs[0]).joint_positions]
