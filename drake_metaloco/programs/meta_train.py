@@ -122,6 +122,8 @@ def load_expert_datasets(experts: list[str]) -> tuple[list[TransitionDataset], l
 
 
 MIRRORED_SUFFIX = "_mirrored"
+META_LOG_FILE = "meta_training_log.csv"
+META_CURVE_FILE = "meta_learning_curve.png"
 
 
 @dataclasses.dataclass
@@ -251,11 +253,37 @@ def run_meta_training(
     }
     (out / META_CONFIG_FILE).write_text(json.dumps(settings, indent=2, default=str) + "\n")
     if log_rows:
-        with (out / "meta_training_log.csv").open("w", newline="") as file:
+        with (out / META_LOG_FILE).open("w", newline="") as file:
             writer = csv.DictWriter(file, fieldnames=list(log_rows[-1]), restval="")
             writer.writeheader()
             writer.writerows(log_rows)
+        plot_meta_learning_curve(out / META_LOG_FILE, out / META_CURVE_FILE)
     return provenance
+
+
+def plot_meta_learning_curve(log_path: Path, path: Path) -> None:
+    """Each condition's mean inner-loop loss over the outer iterations, from the log."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with log_path.open() as file:
+        rows = list(csv.DictReader(file))
+    names = [name for name in rows[0] if name not in ("iteration", "meta_step")]
+    iterations = [int(row["iteration"]) for row in rows]
+    figure, axes = plt.subplots(figsize=(7, 4))
+    for name in names:
+        axes.plot(iterations, [float(row[name]) for row in rows], label=name, linewidth=1)
+    axes.set_yscale("log")
+    axes.set_xlabel("outer iteration")
+    axes.set_ylabel("inner-loop loss (normalised Δs MSE)")
+    axes.set_title(f"Reptile: {path.parent.name}")
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
 
 
 def run_pooled_training(

@@ -85,9 +85,21 @@ def build(schema: type, values: dict[str, Any], where: str = "recipe") -> Any:
         raise RecipeError(f"{where}: {error}") from None
 
 
+class _RecipeDumper(yaml.SafeDumper):
+    """Mappings as blocks, lists (joint angles, expert names) on one line."""
+
+
+_RecipeDumper.add_representer(
+    list,
+    lambda dumper, data: dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=True),
+)
+
+
 def recipe_text(values: dict[str, Any]) -> str:
     """The YAML of a resolved recipe, in field order."""
-    return yaml.safe_dump(_plain(values), sort_keys=False, default_flow_style=None, width=100)
+    return yaml.dump(
+        _plain(values), Dumper=_RecipeDumper, sort_keys=False, default_flow_style=False, width=100
+    )
 
 
 def _copy(values: Any) -> Any:
