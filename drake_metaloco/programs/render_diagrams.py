@@ -1,6 +1,8 @@
 """Renders the system diagram of every scenario to `diagrams/<scenario>.svg`.
 
-    python -m drake_metaloco.render_diagrams [--controller stand] [--out diagrams]
+    python -m drake_metaloco.render_diagrams [--out diagrams]
+
+Each diagram holds the scenario's own controller (the one `simulate` runs by default).
 
 Needs Graphviz's `dot` (e.g. `apt-get install graphviz`).
 """
@@ -18,11 +20,12 @@ from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.scenario import load_scenario, scenario_names
 
 
-def render_scenario_svg(scenario_name: str, controller: str = DEFAULT_CONTROLLER) -> bytes:
-    """The SVG of a scenario's diagram, from Drake's `GetGraphvizString`."""
-    systems = MakeScenarioDiagram(
-        load_scenario(scenario_name), make_controller(controller), name=scenario_name
-    )
+def render_scenario_svg(scenario_name: str, controller: str | None = None) -> bytes:
+    """The SVG of a scenario's diagram (with `controller`, default the scenario's own),
+    from Drake's `GetGraphvizString`."""
+    scenario = load_scenario(scenario_name)
+    controller = controller or scenario.controller or DEFAULT_CONTROLLER
+    systems = MakeScenarioDiagram(scenario, make_controller(controller), name=scenario_name)
     graphviz = systems.diagram.GetGraphvizString(max_depth=1)
     (graph,) = pydot.graph_from_dot_data(graphviz)
     return graph.create_svg()
@@ -30,13 +33,12 @@ def render_scenario_svg(scenario_name: str, controller: str = DEFAULT_CONTROLLER
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--controller", default=DEFAULT_CONTROLLER)
     parser.add_argument("--out", type=Path, default=Path("diagrams"))
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     for name in scenario_names():
         path = args.out / f"{name}.svg"
-        path.write_bytes(render_scenario_svg(name, args.controller))
+        path.write_bytes(render_scenario_svg(name))
         print(f"wrote {path}")
     return 0
 

@@ -217,7 +217,6 @@ def _feet_down(joint_positions: np.ndarray, missing_leg: str, base_height: float
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--leg", required=True, help=", ".join(robot.LEG_NAMES))
-    parser.add_argument("--base-height", type=float, default=DEFAULT_BASE_HEIGHT_M)
     args = parser.parse_args(argv)
     if args.leg not in robot.LEG_NAMES:
         print(
@@ -227,10 +226,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     nominal_margin, *_ = evaluate_stance(
         args.leg,
-        _feet_down(robot.nominal_joint_positions(), args.leg, args.base_height),
-        args.base_height,
+        _feet_down(robot.nominal_joint_positions(), args.leg, DEFAULT_BASE_HEIGHT_M),
+        DEFAULT_BASE_HEIGHT_M,
     )
-    stance = optimize_three_leg_stance(args.leg, base_height=args.base_height)
+    stance = optimize_three_leg_stance(args.leg)
     print(
         f"missing {args.leg}: margin {nominal_margin * 1e3:+.1f} mm at the nominal pose, "
         f"{stance.margin_m * 1e3:+.1f} mm at the optimised stance"

@@ -193,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--executor",
         default="local",
-        help="local (worker processes) or ray (Ray tasks; see --ray-address)",
+        help="local (worker processes), ray (Ray tasks on a local Ray of --workers CPUs) or "
+        "ray:ADDRESS (an existing Ray cluster, e.g. ray:auto or ray:ray://head:10001)",
     )
     parser.add_argument(
         "--rerun",
@@ -202,11 +203,6 @@ def main(argv: list[str] | None = None) -> int:
         metavar="ROW",
         help="run these rows' episodes again (row labels as in the report, e.g. "
         "'meta-trained'), e.g. after retraining their model",
-    )
-    parser.add_argument(
-        "--ray-address",
-        help="an existing Ray cluster, e.g. ray://head:10001 or auto (default: start a local "
-        "Ray with --workers CPUs)",
     )
     args = parser.parse_args(argv)
     if args.list:
@@ -223,8 +219,8 @@ def main(argv: list[str] | None = None) -> int:
             out=args.out,
             workers=args.workers,
             duration_s=args.duration,
-            executor=args.executor,
-            ray_address=args.ray_address,
+            executor=args.executor.partition(":")[0],
+            ray_address=args.executor.partition(":")[2] or None,
             rerun_rows=args.rerun,
         )
     except (EvaluationError, ScenarioError, ControllerError) as error:
