@@ -14,7 +14,6 @@ condition latent per expert, and writes a meta-trained model usable as
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
@@ -49,6 +48,7 @@ from drake_metaloco.programs.recipes import (
     build,
     check_fields,
     read_recipe_file,
+    recipe_parser,
     recipe_text,
 )
 from drake_metaloco.programs.train import DATASET_FILE
@@ -413,18 +413,7 @@ def run_recipe(recipe: MetaTrainingRecipe, out: Path) -> tuple[dict[str, Any], s
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--recipe", type=Path, help="a meta-training recipe (YAML; see recipes/)")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a recipe setting over the file, e.g. reptile.outer_iterations=20000",
-    )
-    parser.add_argument("--out", type=Path, required=True, help="the model's directory")
+    parser = recipe_parser(__doc__, "meta-training", "reptile.outer_iterations=20000")
     args = parser.parse_args(argv)
     set_torch_threads(DEFAULT_TORCH_THREADS)
     try:

@@ -9,6 +9,7 @@ it remakes the model.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from collections.abc import Iterable
 from pathlib import Path
@@ -21,6 +22,23 @@ RECIPE_FILE = "recipe.yaml"
 
 class RecipeError(ValueError):
     """A recipe file or override that cannot be read, or names an unknown setting."""
+
+
+def recipe_parser(doc: str, what: str, example: str) -> argparse.ArgumentParser:
+    """The command line of a program run by a recipe: --recipe, --set and --out."""
+    parser = argparse.ArgumentParser(
+        description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--recipe", type=Path, help=f"a {what} recipe (YAML; see recipes/)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"a recipe setting over the file, e.g. {example}",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="the output directory")
+    return parser
 
 
 def read_recipe_file(path: Path | None) -> dict[str, Any]:

@@ -54,6 +54,7 @@ from drake_metaloco.programs.recipes import (
     RecipeError,
     apply_overrides,
     read_recipe_file,
+    recipe_parser,
     recipe_text,
 )
 from drake_metaloco.programs.train_recipe import (
@@ -367,18 +368,7 @@ def train(
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--recipe", type=Path, help="a training recipe (YAML; see recipes/)")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a recipe setting over the file, e.g. episodes=100 or mpc.planner=icem",
-    )
-    parser.add_argument("--out", type=Path, required=True, help="the run's directory")
+    parser = recipe_parser(__doc__, "training", "episodes=100 or mpc.planner=icem")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     return parser
 

@@ -94,12 +94,18 @@ def _ablation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[s
             f"\nWelch t-test: distance p = {p_distance:.2g}, jerk p = {p_jerk:.2g} "
             f"{PAPER_SAMPLING_ABLATION_P}."
         )
-    bar_plot(
+    return _with_bar_plot(
+        lines,
         summary,
         out / "distance_constrained_vs_unconstrained.png",
         "sampling ablation",
-        keys=[label for label, _ in ABLATION_ROWS],
+        ABLATION_ROWS,
     )
+
+
+def _with_bar_plot(lines, summary, path: Path, title: str, rows) -> tuple[str, dict[str, Any]]:
+    """The report's text and summary, after drawing its rows' distances as bars."""
+    bar_plot(summary, path, title, keys=[label for label, _ in rows])
     return "\n".join(lines), summary
 
 
@@ -122,13 +128,13 @@ def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[st
         summary[label] = cell_summary(cell)
         step = summary[label].get("mpc_step_ms_median", math.nan)
         lines.append(f"| {label} | {format_cell(summary[label])} | {step:.1f} ms |")
-    bar_plot(
+    return _with_bar_plot(
+        lines,
         summary,
         out / "distance_per_planner.png",
         "planners at equal model budget",
-        keys=[label for label, _ in PLANNER_EXPERTS],
+        PLANNER_EXPERTS,
     )
-    return "\n".join(lines), summary
 
 
 register(

@@ -8,22 +8,11 @@ from typing import Any
 
 import numpy as np
 
+from drake_metaloco.studies import stats
 from drake_metaloco.studies.paper import PAPER_DECREASING_FRICTION, PAPER_FRICTION_SWEEP
 from drake_metaloco.studies.plots import likelihood_plot, pyplot
 from drake_metaloco.studies.registry import Study, register, seeds
 from drake_metaloco.studies.runner import EpisodeTask
-from drake_metaloco.studies.stats import (
-    Rows,
-    cell_summary,
-    format_distance,
-    format_success,
-    grid_cell,
-    group_rows,
-    one_scenario_cells,
-    table_head,
-    table_row,
-    welch_p_value,
-)
 
 META_FRICTION = "meta:frictions"
 FRICTION_ROWS = (
@@ -44,23 +33,25 @@ def _decreasing_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
     ]
 
 
-def _decreasing_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
-    groups = group_rows(rows)
+def _decreasing_report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    groups = stats.group_rows(rows)
     meta_label = FRICTION_ROWS[0][0]
-    lines = table_head("model", "success", "distance", "Welch p vs meta")
+    lines = stats.table_head("model", "success", "distance", "Welch p vs meta")
     summary: dict[str, Any] = {}
     meta_rows = groups.get((meta_label, "decreasing_friction"), [])
-    for label, cell in one_scenario_cells(rows, FRICTION_ROWS, "decreasing_friction"):
-        summary[label] = cell_summary(cell)
+    for label, cell in stats.one_scenario_cells(rows, FRICTION_ROWS, "decreasing_friction"):
+        summary[label] = stats.cell_summary(cell)
         p = (
-            welch_p_value([r["distance_m"] for r in meta_rows], [r["distance_m"] for r in cell])
+            stats.welch_p_value(
+                [r["distance_m"] for r in meta_rows], [r["distance_m"] for r in cell]
+            )
             if label != meta_label
             else math.nan
         )
         summary[label]["p_value_vs_meta"] = p
         s = summary[label]
         lines.append(
-            f"| {label} | {format_success(s)} | {format_distance(s)} | "
+            f"| {label} | {stats.format_success(s)} | {stats.format_distance(s)} | "
             f"{'' if label == meta_label else f'{p:.2g}'} |"
         )
     lines.append(f"\n{PAPER_DECREASING_FRICTION}")
@@ -98,14 +89,14 @@ def _sweep_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
     ]
 
 
-def _sweep_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
-    groups = group_rows(rows)
+def _sweep_report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    groups = stats.group_rows(rows)
     labels = [label for label, _ in FRICTION_ROWS]
-    lines = table_head("μ", *labels)
+    lines = stats.table_head("μ", *labels)
     summary: dict[str, Any] = {}
     for mu in SWEEP_FRICTIONS:
-        cells = [grid_cell(groups, summary, label, f"{mu:.2f}") for label in labels]
-        lines.append(table_row(f"{mu:.2f}", *cells))
+        cells = [stats.grid_cell(groups, summary, label, f"{mu:.2f}") for label in labels]
+        lines.append(stats.table_row(f"{mu:.2f}", *cells))
     for label in labels:
         distances = [c["distance_mean_m"] for c in summary.get(label, {}).values()]
         if distances:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal, get_args
 
 import numpy as np
@@ -272,6 +272,7 @@ def meta_train(
             counts = [0] * len(tasks)
     model.eval()
 
+    trained = _Trained(model, latents, tasks, config, generator, names)
     fits = {}
     for key, steps, learning_rate, fit_weights in (
         ("joint_fit", config.joint_fit_steps, config.joint_fit_learning_rate, True),
@@ -284,17 +285,9 @@ def meta_train(
     ):
         if steps:
             fits[key] = _fit_after_outer_loop(
-                model,
-                latents,
-                tasks,
-                config,
-                generator,
-                names,
-                steps=steps,
-                learning_rate=learning_rate,
-                fit_weights=fit_weights,
+                trained, steps=steps, learning_rate=learning_rate, fit_weights=fit_weights
             )
-    evaluation = _evaluate(model, latents, tasks, config, generator, names) | fits
+    evaluation = _evaluate(trained) | fits
     settings = asdict(config)
     metadata = {
         "meta_training": {
@@ -344,13 +337,20 @@ def _initial_model(
     return model
 
 
+@dataclass
+class _Trained:
+    """θ* and the latents after the outer loop, with what the later phases need."""
+
+    model: ForwardModel
+    latents: Tensor
+    tasks: Sequence[ConditionTask]
+    config: ReptileConfig
+    generator: torch.Generator
+    names: Sequence[str]
+
+
 def _fit_after_outer_loop(
-    model: ForwardModel,
-    latents: Tensor,
-    tasks: Sequence[ConditionTask],
-    config: ReptileConfig,
-    generator: torch.Generator,
-    names: Sequence[str],
+    trained: _Trained,
     *,
     steps: int,
     learning_rate: float,
@@ -360,6 +360,9 @@ def _fit_after_outer_loop(
     step, the conditions in turn; θ* and ``latents`` are updated in place. Each latent is
     its own leaf, so a step moves only its condition's latent. Returns the held-out losses
     before and after."""
+    model, latents, tasks, config, generator, names = (
+        getattr(trained, field.name) for field in fields(trained)
+    )
     weights = [parameter if fit_weights else parameter.detach() for parameter in model.parameters()]
     task_latents = [latent.clone().requires_grad_(True) for latent in latents]
 
@@ -390,16 +393,12 @@ def _fit_after_outer_loop(
     return {"heldout_loss_before": before, "heldout_loss_after": heldout_losses()}
 
 
-def _evaluate(
-    model: ForwardModel,
-    latents: Tensor,
-    tasks: Sequence[ConditionTask],
-    config: ReptileConfig,
-    generator: torch.Generator,
-    names: Sequence[str],
-) -> dict[str, dict[str, float]]:
+def _evaluate(trained: _Trained) -> dict[str, dict[str, float]]:
     """Per condition: train and held-out loss of (θ*, C_i), and held-out loss after
     ``inner_steps`` inner-loop steps from them on the condition's training data."""
+    model, latents, tasks, config, generator, names = (
+        getattr(trained, field.name) for field in fields(trained)
+    )
     meta_weights = [parameter.detach() for parameter in model.parameters()]
     working = [weight.clone().requires_grad_(True) for weight in meta_weights]
     result: dict[str, dict[str, float]] = {"train_loss": {}, "heldout_loss": {}}

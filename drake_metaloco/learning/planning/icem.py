@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -11,11 +10,8 @@ from torch import Tensor
 
 from drake_metaloco.learning.planning.colored_noise import colored_noise
 from drake_metaloco.learning.planning.planners import (
-    DynamicsModel,
-    StepReward,
     WarmStartedPlanner,
 )
-from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 
 
 class ICEMPlanner(WarmStartedPlanner):
@@ -36,14 +32,9 @@ class ICEMPlanner(WarmStartedPlanner):
 
     def __init__(
         self,
-        model: DynamicsModel | Callable[..., Tensor],
-        reward: StepReward,
-        sampler: ConstrainedActionSampler,
+        *planning: Any,
         population: int = 100,
         iterations: int = 3,
-        horizon: int = 10,
-        discount: float = 1.0,
-        *,
         elite_fraction: float = 0.1,
         population_decay: float = 1.25,
         noise_exponent: float = 2.0,
@@ -54,7 +45,7 @@ class ICEMPlanner(WarmStartedPlanner):
         return_mean_elites: bool = False,
         **common: Any,
     ) -> None:
-        super().__init__(model, reward, sampler, horizon=horizon, discount=discount, **common)
+        super().__init__(*planning, **common)
         if population < 2 or iterations < 1 or population_decay < 1.0:
             raise ValueError("need population >= 2, iterations >= 1 and population_decay >= 1")
         if not 0.0 < elite_fraction <= 1.0 or not 0.0 <= keep_elite_fraction <= 1.0:
@@ -109,40 +100,33 @@ class ICEMPlanner(WarmStartedPlanner):
         raw = torch.addcmul(mean.unsqueeze(1), noise, std.unsqueeze(1)).transpose(0, 1)
         return self.sampler.project(raw, history)
 
-    def plan(
-        self,
-        state: Tensor,
-        history: Tensor,
-        commanded_velocity: float,
-        *,
-        latent: Tensor | None = None,
+    def _plan(
+        self, state: Tensor, history: Tensor, commanded_velocity: float, latent: Tensor | None
     ) -> Tensor:
-        with torch.inference_mode():
-            state, history = self._inputs(state, history)
-            mean, carried = self._warm(history)
-            std = self.initial_std
-            best_return, best_action = -math.inf, mean[0]
-            elites = None
-            for iteration, count in enumerate(self.populations):
-                candidates = [self._colored_sequences(mean, std, count, history)]
-                if iteration == 0 and carried is not None:
-                    candidates.append(carried)
-                elif elites is not None and self.num_kept:
-                    candidates.append(elites[: self.num_kept])
-                if iteration == self.iterations - 1:
-                    candidates.append(self.sampler.project(mean.unsqueeze(0), history))
-                sequences = torch.cat(candidates) if len(candidates) > 1 else candidates[0]
-                returns = self._returns(state, sequences, commanded_velocity, latent)
-                elite_returns, elite_rows = torch.topk(returns, self.num_elites, sorted=True)
-                if float(elite_returns[0]) > best_return:
-                    best_return = float(elite_returns[0])
-                    best_action = sequences[elite_rows[0], 0]
-                elites = sequences[elite_rows]
-                mean = torch.lerp(elites.mean(dim=0), mean, self.momentum)
-                std = torch.lerp(elites.std(dim=0, correction=0), std, self.momentum)
-                std = std.clamp(min=self.std_floor)
-            self._previous_mean = torch.cat((mean.unsqueeze(0), elites[: self.num_kept]))
-            self.last_predicted_return = best_return
-            if self.return_mean_elites:
-                return self._first_action_in_bounds(mean[0], history)
-            return best_action.clone()
+        mean, carried = self._warm(history)
+        std = self.initial_std
+        best_return, best_action = -math.inf, mean[0]
+        elites = None
+        for iteration, count in enumerate(self.populations):
+            candidates = [self._colored_sequences(mean, std, count, history)]
+            if iteration == 0 and carried is not None:
+                candidates.append(carried)
+            elif elites is not None and self.num_kept:
+                candidates.append(elites[: self.num_kept])
+            if iteration == self.iterations - 1:
+                candidates.append(self.sampler.project(mean.unsqueeze(0), history))
+            sequences = torch.cat(candidates) if len(candidates) > 1 else candidates[0]
+            returns = self._returns(state, sequences, commanded_velocity, latent)
+            elite_returns, elite_rows = torch.topk(returns, self.num_elites, sorted=True)
+            if float(elite_returns[0]) > best_return:
+                best_return = float(elite_returns[0])
+                best_action = sequences[elite_rows[0], 0]
+            elites = sequences[elite_rows]
+            mean = torch.lerp(elites.mean(dim=0), mean, self.momentum)
+            std = torch.lerp(elites.std(dim=0, correction=0), std, self.momentum)
+            std = std.clamp(min=self.std_floor)
+        self._previous_mean = torch.cat((mean.unsqueeze(0), elites[: self.num_kept]))
+        self.last_predicted_return = best_return
+        if self.return_mean_elites:
+            return self._first_action_in_bounds(mean[0], history)
+        return best_action.clone()

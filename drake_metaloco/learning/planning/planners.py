@@ -100,14 +100,20 @@ def rollout_returns(
 
 
 class Planner(ABC):
-    """Chooses the next action from the current state and the last three actions."""
+    """Chooses the next action from the current state and the last three actions.
+
+    A planner has a ``device`` and an action ``sampler``; ``plan`` checks its inputs and
+    calls ``_plan``, which each planner implements.
+    """
+
+    device: torch.device
+    sampler: ConstrainedActionSampler
 
     #: Model rows evaluated per call of ``plan`` (the budget planners are compared at).
     model_evaluations_per_step: int
     #: The model's predicted return of the sequence the last action came from.
     last_predicted_return: float = math.nan
 
-    @abstractmethod
     def plan(
         self,
         state: Tensor,
@@ -118,6 +124,27 @@ class Planner(ABC):
     ) -> Tensor:
         """The next action (A,), given the state (S,) and the last actions (3, A), oldest
         first. ``latent`` is passed on to a model that takes a condition vector."""
+        with torch.inference_mode():
+            state, history = self._inputs(state, history)
+            return self._plan(state, history, commanded_velocity, latent)
+
+    @abstractmethod
+    def _plan(
+        self, state: Tensor, history: Tensor, commanded_velocity: float, latent: Tensor | None
+    ) -> Tensor:
+        """The next action from checked inputs, under ``torch.inference_mode()``."""
+
+    def _inputs(self, state: Tensor, history: Tensor) -> tuple[Tensor, Tensor]:
+        state = torch.as_tensor(state, dtype=torch.float32, device=self.device)
+        history = torch.as_tensor(history, dtype=torch.float32, device=self.device)
+        if state.dim() != 1:
+            raise ValueError(f"state must have shape (state_dim,), got {tuple(state.shape)}")
+        if history.shape != (3, self.sampler.action_dim):
+            raise ValueError(
+                f"history must have shape (3, {self.sampler.action_dim}), got "
+                f"{tuple(history.shape)}"
+            )
+        return state, history
 
     @abstractmethod
     def reset(self, seed: int | None = None) -> None:
@@ -139,9 +166,11 @@ class Planner(ABC):
 class _SamplingPlanner(Planner):
     """What the planners share: model, reward, sampler, device, generator, roll-outs.
 
-    Every planner takes these keyword arguments too (``**common``):
-    ``stop_at_predicted_fall`` (a predicted fall ends a sequence's return), ``device``
-    (default: the sampler's), ``generator`` (default: a new one seeded with ``seed``).
+    Every planner takes ``model``, ``reward`` and ``sampler`` (positional, ``*planning``
+    in the subclasses), its own options, and these keywords (``**common``): ``horizon``
+    (steps, 10), ``discount`` (per step, 1), ``stop_at_predicted_fall`` (a predicted fall
+    ends a sequence's return), ``device`` (default: the sampler's), ``generator``
+    (default: a new one seeded with ``seed``).
     """
 
     def __init__(
@@ -150,8 +179,8 @@ class _SamplingPlanner(Planner):
         reward: StepReward,
         sampler: ConstrainedActionSampler,
         *,
-        horizon: int,
-        discount: float,
+        horizon: int = 10,
+        discount: float = 1.0,
         stop_at_predicted_fall: bool = True,
         device: str | torch.device | None = None,
         generator: torch.Generator | None = None,
@@ -190,18 +219,6 @@ class _SamplingPlanner(Planner):
         if seed is not None:
             self.generator.manual_seed(seed)
 
-    def _inputs(self, state: Tensor, history: Tensor) -> tuple[Tensor, Tensor]:
-        state = torch.as_tensor(state, dtype=torch.float32, device=self.device)
-        history = torch.as_tensor(history, dtype=torch.float32, device=self.device)
-        if state.dim() != 1:
-            raise ValueError(f"state must have shape (state_dim,), got {tuple(state.shape)}")
-        if history.shape != (3, self.sampler.action_dim):
-            raise ValueError(
-                f"history must have shape (3, {self.sampler.action_dim}), got "
-                f"{tuple(history.shape)}"
-            )
-        return state, history
-
     def _returns(
         self, state: Tensor, sequences: Tensor, commanded_velocity: float, latent: Tensor | None
     ) -> Tensor:
@@ -222,37 +239,24 @@ class RandomShootingPlanner(_SamplingPlanner):
 
     def __init__(
         self,
-        model: DynamicsModel | Callable[..., Tensor],
-        reward: StepReward,
-        sampler: ConstrainedActionSampler,
+        *planning: Any,
         num_sequences: int = 1000,
-        horizon: int = 10,
-        discount: float = 1.0,
         **common: Any,
     ) -> None:
-        super().__init__(model, reward, sampler, horizon=horizon, discount=discount, **common)
+        super().__init__(*planning, **common)
         if num_sequences < 1:
             raise ValueError(f"num_sequences must be at least 1, got {num_sequences}")
         self.num_sequences = int(num_sequences)
         self.model_evaluations_per_step = self.num_sequences * self.horizon
 
-    def plan(
-        self,
-        state: Tensor,
-        history: Tensor,
-        commanded_velocity: float,
-        *,
-        latent: Tensor | None = None,
+    def _plan(
+        self, state: Tensor, history: Tensor, commanded_velocity: float, latent: Tensor | None
     ) -> Tensor:
-        with torch.inference_mode():
-            state, history = self._inputs(state, history)
-            sequences = self.sampler.sample(
-                history, self.num_sequences, self.horizon, self.generator
-            )
-            returns = self._returns(state, sequences, commanded_velocity, latent)
-            best = int(torch.argmax(returns))
-            self.last_predicted_return = float(returns[best])
-            return sequences[best, 0].clone()
+        sequences = self.sampler.sample(history, self.num_sequences, self.horizon, self.generator)
+        returns = self._returns(state, sequences, commanded_velocity, latent)
+        best = int(torch.argmax(returns))
+        self.last_predicted_return = float(returns[best])
+        return sequences[best, 0].clone()
 
 
 class WarmStartedPlanner(_SamplingPlanner):
@@ -328,14 +332,9 @@ class CrossEntropyPlanner(WarmStartedPlanner):
 
     def __init__(
         self,
-        model: DynamicsModel | Callable[..., Tensor],
-        reward: StepReward,
-        sampler: ConstrainedActionSampler,
+        *planning: Any,
         population: int = 250,
         iterations: int = 4,
-        horizon: int = 10,
-        discount: float = 1.0,
-        *,
         elite_fraction: float = 0.1,
         std_floor: float = 0.05,
         initial_std: float | Tensor | None = None,
@@ -343,7 +342,7 @@ class CrossEntropyPlanner(WarmStartedPlanner):
         return_mean_elites: bool = False,
         **common: Any,
     ) -> None:
-        super().__init__(model, reward, sampler, horizon=horizon, discount=discount, **common)
+        super().__init__(*planning, **common)
         if population < 2 or iterations < 1:
             raise ValueError("need population >= 2 and iterations >= 1")
         if not 0.0 < elite_fraction <= 1.0:
@@ -359,38 +358,29 @@ class CrossEntropyPlanner(WarmStartedPlanner):
         self.initial_std = self._initial_std(initial_std)
         self.model_evaluations_per_step = self.iterations * self.population * self.horizon
 
-    def plan(
-        self,
-        state: Tensor,
-        history: Tensor,
-        commanded_velocity: float,
-        *,
-        latent: Tensor | None = None,
+    def _plan(
+        self, state: Tensor, history: Tensor, commanded_velocity: float, latent: Tensor | None
     ) -> Tensor:
-        with torch.inference_mode():
-            state, history = self._inputs(state, history)
-            mean = self._initial_mean(history)
-            std = self.initial_std
-            best_return = -math.inf
-            best_action = mean[0]
-            for _ in range(self.iterations):
-                sequences = self._noisy_sequences(mean, std, self.population, history)
-                returns = self._returns(state, sequences, commanded_velocity, latent)
-                elite_returns, elite_rows = torch.topk(returns, self.num_elites, sorted=True)
-                if float(elite_returns[0]) > best_return:
-                    best_return = float(elite_returns[0])
-                    best_action = sequences[elite_rows[0], 0]
-                elites = sequences[elite_rows]
-                new_mean = elites.mean(dim=0)
-                mean = (
-                    new_mean if self.momentum == 0.0 else torch.lerp(new_mean, mean, self.momentum)
-                )
-                std = elites.std(dim=0, correction=0).clamp_(min=self.std_floor)
-            self._previous_mean = mean
-            self.last_predicted_return = best_return
-            if self.return_mean_elites:
-                return self._first_action_in_bounds(mean[0], history)
-            return best_action.clone()
+        mean = self._initial_mean(history)
+        std = self.initial_std
+        best_return = -math.inf
+        best_action = mean[0]
+        for _ in range(self.iterations):
+            sequences = self._noisy_sequences(mean, std, self.population, history)
+            returns = self._returns(state, sequences, commanded_velocity, latent)
+            elite_returns, elite_rows = torch.topk(returns, self.num_elites, sorted=True)
+            if float(elite_returns[0]) > best_return:
+                best_return = float(elite_returns[0])
+                best_action = sequences[elite_rows[0], 0]
+            elites = sequences[elite_rows]
+            new_mean = elites.mean(dim=0)
+            mean = new_mean if self.momentum == 0.0 else torch.lerp(new_mean, mean, self.momentum)
+            std = elites.std(dim=0, correction=0).clamp_(min=self.std_floor)
+        self._previous_mean = mean
+        self.last_predicted_return = best_return
+        if self.return_mean_elites:
+            return self._first_action_in_bounds(mean[0], history)
+        return best_action.clone()
 
 
 class MPPIPlanner(WarmStartedPlanner):
@@ -404,19 +394,14 @@ class MPPIPlanner(WarmStartedPlanner):
 
     def __init__(
         self,
-        model: DynamicsModel | Callable[..., Tensor],
-        reward: StepReward,
-        sampler: ConstrainedActionSampler,
+        *planning: Any,
         num_sequences: int = 1000,
-        horizon: int = 10,
-        discount: float = 1.0,
-        *,
         iterations: int = 1,
         temperature: float = 0.5,
         noise_std: float | Tensor = 0.05,
         **common: Any,
     ) -> None:
-        super().__init__(model, reward, sampler, horizon=horizon, discount=discount, **common)
+        super().__init__(*planning, **common)
         if num_sequences < 1 or iterations < 1 or temperature <= 0.0:
             raise ValueError("need num_sequences >= 1, iterations >= 1 and temperature > 0")
         self.num_sequences = int(num_sequences)
@@ -426,22 +411,15 @@ class MPPIPlanner(WarmStartedPlanner):
         self.noise_std = std.expand(self.horizon, self.sampler.action_dim).contiguous()
         self.model_evaluations_per_step = self.iterations * self.num_sequences * self.horizon
 
-    def plan(
-        self,
-        state: Tensor,
-        history: Tensor,
-        commanded_velocity: float,
-        *,
-        latent: Tensor | None = None,
+    def _plan(
+        self, state: Tensor, history: Tensor, commanded_velocity: float, latent: Tensor | None
     ) -> Tensor:
-        with torch.inference_mode():
-            state, history = self._inputs(state, history)
-            mean = self._initial_mean(history)
-            for _ in range(self.iterations):
-                sequences = self._noisy_sequences(mean, self.noise_std, self.num_sequences, history)
-                returns = self._returns(state, sequences, commanded_velocity, latent)
-                weights = torch.softmax(returns / self.temperature, dim=0)
-                mean = torch.einsum("n,nha->ha", weights, sequences)
-                self.last_predicted_return = float(returns.max())
-            self._previous_mean = mean
-            return self._first_action_in_bounds(mean[0], history)
+        mean = self._initial_mean(history)
+        for _ in range(self.iterations):
+            sequences = self._noisy_sequences(mean, self.noise_std, self.num_sequences, history)
+            returns = self._returns(state, sequences, commanded_velocity, latent)
+            weights = torch.softmax(returns / self.temperature, dim=0)
+            mean = torch.einsum("n,nha->ha", weights, sequences)
+            self.last_predicted_return = float(returns.max())
+        self._previous_mean = mean
+        return self._first_action_in_bounds(mean[0], history)
