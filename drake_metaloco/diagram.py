@@ -16,14 +16,14 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from drake_metaloco import robot
-from drake_metaloco.blocks.command import VelocityCommandSource
+from drake_metaloco.blocks.command import AddVelocityCommand, VelocityCommandSource
 from drake_metaloco.blocks.joint_pd import JointPdController
 from drake_metaloco.blocks.observation import ObservationSystem
 from drake_metaloco.blocks.perturbations import ContextPerturbation
-from drake_metaloco.blocks.perturbations.amputation import Amputation
-from drake_metaloco.blocks.perturbations.friction import FrictionSchedule
-from drake_metaloco.blocks.perturbations.motor_fault import MotorFault
-from drake_metaloco.blocks.perturbations.push import BaseForceSchedule, ForceInterval
+from drake_metaloco.blocks.perturbations.amputation import AddAmputation
+from drake_metaloco.blocks.perturbations.friction import AddFrictionSchedule
+from drake_metaloco.blocks.perturbations.motor_fault import AddMotorFault
+from drake_metaloco.blocks.perturbations.push import AddPushes
 from drake_metaloco.blocks.plant import AddSpotMicro, joint_state_selector
 from drake_metaloco.scenario import Scenario
 
@@ -93,16 +93,7 @@ def MakeScenarioDiagram(
     builder.Connect(selector.get_output_port(), joint_pd.GetInputPort("estimated_state"))
     builder.Connect(joint_pd.GetOutputPort("control"), plant.get_actuation_input_port())
 
-    command = builder.AddNamedSystem(
-        "velocity_command",
-        VelocityCommandSource(
-            scenario.command.times_s,
-            scenario.command.values,
-            random_interval_s=scenario.command.random_interval_s,
-            random_low=scenario.command.random_low,
-            random_high=scenario.command.random_high,
-        ),
-    )
+    command = AddVelocityCommand(builder, scenario.command)
     builder.AddNamedSystem("controller", controller)
     builder.Connect(observation.get_output_port(), controller.GetInputPort("observation"))
     builder.Connect(
@@ -113,44 +104,15 @@ def MakeScenarioDiagram(
         joint_pd.GetInputPort("desired_joint_positions"),
     )
 
-    context_perturbations: list[ContextPerturbation] = []
-    friction = builder.AddNamedSystem(
-        "friction",
-        FrictionSchedule(plant, scene_graph, scenario.friction.times_s, scenario.friction.values),
-    )
-    context_perturbations.append(friction)
+    friction = AddFrictionSchedule(builder, plant, scene_graph, scenario.friction)
     if scenario.pushes:
-        base = plant.GetBodyByName(robot.BASE_BODY_NAME)
-        intervals = [
-            ForceInterval(push.start_s, push.duration_s, tuple(push.force_N))
-            for push in scenario.pushes
-        ]
-        pushes = builder.AddNamedSystem("push", BaseForceSchedule(base.index(), intervals))
-        builder.Connect(pushes.get_output_port(), plant.get_applied_spatial_force_input_port())
-    for fault in scenario.motor_faults:
-        context_perturbations.append(
-            builder.AddNamedSystem(
-                f"motor_fault_{fault.joint}",
-                MotorFault(plant, fault.joint, fault.angle_rad, fault.start_s, fault.end_s),
-            )
-        )
-    amputation_systems = []
-    for amputation in scenario.amputations:
-        amputation_systems.append(
-            builder.AddNamedSystem(
-                f"amputation_{amputation.leg}",
-                Amputation(
-                    plant,
-                    scene_graph,
-                    amputation.leg,
-                    amputation.start_s,
-                    random_start_s=amputation.random_start_s or None,
-                    meshcat=meshcat,
-                ),
-            )
-        )
-    context_perturbations.extend(amputation_systems)
-
+        AddPushes(builder, plant, scenario.pushes)
+    faults = [AddMotorFault(builder, plant, fault) for fault in scenario.motor_faults]
+    amputation_systems = [
+        AddAmputation(builder, plant, scene_graph, amputation, meshcat=meshcat)
+        for amputation in scenario.amputations
+    ]
+    context_perturbations: list[ContextPerturbation] = [friction, *faults, *amputation_systems]
     if controller.HasInputPort("amputated"):  # an expert told of the loss
         _ConnectAmputated(builder, controller, amputation_systems)
 

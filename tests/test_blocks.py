@@ -15,9 +15,9 @@ from drake_metaloco.blocks.command import VelocityCommandSource
 from drake_metaloco.blocks.controllers import ControllerError, make_controller
 from drake_metaloco.blocks.joint_pd import JointPdController
 from drake_metaloco.blocks.observation import OBSERVATION_NAMES, Observation, observation_from_state
-from drake_metaloco.blocks.perturbations.friction import piecewise_linear
-from drake_metaloco.blocks.perturbations.push import BaseForceSchedule, ForceInterval
+from drake_metaloco.blocks.perturbations.push import BaseForceSchedule, PushConfig
 from drake_metaloco.blocks.plant import AddSpotMicro
+from drake_metaloco.blocks.schedule import piecewise_linear
 
 
 def tick(system, context):
@@ -84,7 +84,7 @@ def test_the_reward_reads_its_quantities_where_the_observation_puts_them():
 def test_push_schedule_adds_overlapping_forces_in_time():
     pushes = BaseForceSchedule(
         BodyIndex(1),
-        [ForceInterval(1.0, 0.2, (0.0, 10.0, 0.0)), ForceInterval(1.1, 1.0, (1.0, 0.0, 0.0))],
+        [PushConfig(1.0, 0.2, [0.0, 10.0, 0.0]), PushConfig(1.1, 1.0, [1.0, 0.0, 0.0])],
     )
     context = pushes.CreateDefaultContext()
     for time, expected in [

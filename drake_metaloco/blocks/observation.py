@@ -37,8 +37,6 @@ OBSERVATION_NAMES: tuple[str, ...] = (
 )
 Observation = namedview("Observation", OBSERVATION_NAMES)
 OBSERVATION_SIZE = len(OBSERVATION_NAMES)
-JOINT_POSITION_SLICE = slice(0, robot.NUM_JOINTS)
-JOINT_VELOCITY_SLICE = slice(robot.NUM_JOINTS, 2 * robot.NUM_JOINTS)
 ROLL, PITCH, YAW = (OBSERVATION_NAMES.index(name) for name in ("roll", "pitch", "yaw"))
 #: Where the walking reward reads its quantities in this layout.
 REWARD_INDICES = StateIndices.from_names(OBSERVATION_NAMES)

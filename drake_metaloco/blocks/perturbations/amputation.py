@@ -1,21 +1,52 @@
 """Amputation: a leg's lower part gone from a time on, with state and action sizes kept."""
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: yaml_load_typed needs AmputationConfig's real types.
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
 from pydrake.geometry import Meshcat, Role, SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
 
 from drake_metaloco import robot
+from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
 
 # Mass left on the amputated lower leg: small enough not to matter, large enough
 # to keep the mass matrix well conditioned.
 _REMAINING_MASS_KG = 1e-5
+
+
+@dataclasses.dataclass
+class AmputationConfig:
+    """A leg's lower part gone from `start_s` on, or from a time drawn by seed.
+
+    With `random_start_s: [low, high]` the loss time is drawn uniformly in that interval
+    (on the 50 Hz grid) for each seed, and `start_s` is ignored: training episodes that
+    lose the leg at a different moment of the gait each time.
+    """
+
+    leg: str = "front_right"
+    start_s: float = 0.0
+    random_start_s: list[float] = dataclasses.field(default_factory=list)
+
+    def validate(self) -> None:
+        """Raises ConfigError naming the first impossible value and its valid range."""
+        if self.leg not in robot.LEG_NAMES:
+            raise ConfigError(f"unknown leg {self.leg!r}; valid legs: {', '.join(robot.LEG_NAMES)}")
+        check_number(self.start_s, "amputation start_s", 0.0, MAX_TIME_S)
+        if self.random_start_s:
+            if len(self.random_start_s) != 2:
+                raise ConfigError(
+                    "amputation random_start_s: need [low, high], got "
+                    f"{len(self.random_start_s)} values"
+                )
+            for value in self.random_start_s:
+                check_number(value, "amputation random_start_s", 0.0, MAX_TIME_S)
+            if self.random_start_s[0] > self.random_start_s[1]:
+                raise ConfigError("amputation random_start_s: need low <= high")
 
 
 class Amputation(LeafSystem):
@@ -24,10 +55,11 @@ class Amputation(LeafSystem):
     The knee is locked, the lower leg keeps a negligible mass and loses its proximity
     role, so it no longer touches anything; the joints stay in the state and the
     controllers keep commanding all 12 (as a real robot's would). In a Meshcat
-    recording the part disappears at `start_s`. With `random_start_s = (low, high)` the
-    loss time is a parameter of the context drawn by `SetSeed`, uniform on the 50 Hz
-    grid in [low, high], so one diagram serves episodes that lose the leg at different
-    moments of the gait.
+    recording the part disappears at `start_s`. The `amputated` output (1 from the loss
+    on) is what an expert told of the loss reads (`MpcConfig.stance_after_loss`). With
+    `random_start_s = (low, high)` the loss time is a parameter of the context drawn by
+    `SetSeed`, uniform on the 50 Hz grid in [low, high], so one diagram serves episodes
+    that lose the leg at different moments of the gait.
 
     .. pydrake_system::
 
@@ -56,14 +88,11 @@ class Amputation(LeafSystem):
         meshcat_prefix: str = "visualizer",
     ) -> None:
         super().__init__()
-        body_name = robot.lower_leg_body_name(leg)  # validates the leg
+        AmputationConfig(leg, start_s, list(random_start_s or [])).validate()
+        body_name = robot.lower_leg_body_name(leg)
         self._plant = plant
         self._scene_graph = scene_graph
         self._leg = leg
-        if random_start_s is not None and (
-            len(random_start_s) != 2 or not 0.0 <= random_start_s[0] <= random_start_s[1]
-        ):
-            raise ValueError(f"random_start_s: need 0 <= low <= high, got {random_start_s}")
         self._random_start_s = None if random_start_s is None else tuple(random_start_s)
         self._start_s_index = self.DeclareNumericParameter(BasicVector([start_s]))
         self._lower_leg = plant.GetBodyByName(body_name)
@@ -128,3 +157,25 @@ class Amputation(LeafSystem):
         """Makes the part visible again (at the start of a new recording)."""
         if self._meshcat is not None:
             self._meshcat.SetProperty(self._meshcat_path, "visible", True, time_in_recording=0.0)
+
+
+def AddAmputation(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    config: AmputationConfig,
+    *,
+    meshcat: Meshcat | None = None,
+) -> Amputation:
+    """Adds the amputation of `config` as the system "amputation_<leg>"."""
+    return builder.AddNamedSystem(
+        f"amputation_{config.leg}",
+        Amputation(
+            plant,
+            scene_graph,
+            config.leg,
+            config.start_s,
+            random_start_s=config.random_start_s or None,
+            meshcat=meshcat,
+        ),
+    )

@@ -1,36 +1,41 @@
 """Ground friction that is constant or changes over time (piecewise linear)."""
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: yaml_load_typed needs FrictionConfig's real types.
+import dataclasses
 from collections.abc import Sequence
 
-import numpy as np
 from pydrake.geometry import Role, RoleAssign, SceneGraph
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem
+
+from drake_metaloco.blocks.schedule import (
+    ConfigError,
+    check_number,
+    check_schedule,
+    piecewise_linear,
+)
 
 _FRICTION_PROPERTY = ("material", "coulomb_friction")
 
 
-def validate_schedule(times_s: Sequence[float], values: Sequence[float], what: str) -> None:
-    """Raises ValueError unless `times_s` is non-decreasing and matches `values`."""
-    if len(times_s) == 0 or len(times_s) != len(values):
-        raise ValueError(f"{what}: times_s and values must be non-empty and of the same length")
-    if np.any(np.diff(times_s) < 0):
-        raise ValueError(f"{what}: times_s must be non-decreasing, got {list(times_s)}")
+#: The largest friction coefficient a scenario may ask for.
+MAX_FRICTION = 10.0
 
 
-def piecewise_linear(times_s: Sequence[float], values: Sequence[float], time: float) -> float:
-    """Linear between knots, constant outside; a repeated time is a step (right value wins)."""
-    times = np.asarray(times_s, float)
-    knot = int(np.searchsorted(times, time, side="right"))
-    if knot == 0:
-        return float(values[0])
-    if knot == len(times):
-        return float(values[-1])
-    t0, t1 = times[knot - 1], times[knot]
-    v0, v1 = values[knot - 1], values[knot]
-    return float(v0 + (v1 - v0) * (time - t0) / (t1 - t0))
+@dataclasses.dataclass
+class FrictionConfig:
+    """Piecewise-linear friction coefficient μ(t); a repeated time is a step."""
+
+    times_s: list[float] = dataclasses.field(default_factory=lambda: [0.0])
+    values: list[float] = dataclasses.field(default_factory=lambda: [0.8])
+
+    def validate(self) -> None:
+        """Raises ConfigError naming the first impossible value and its valid range."""
+        check_schedule(self.times_s, self.values, "friction")
+        for value in self.values:
+            if isinstance(value, int | float) and value < 0:
+                raise ConfigError(f"friction must be non-negative, got {list(self.values)}")
+            check_number(value, "friction values", 0.0, MAX_FRICTION)
 
 
 class FrictionSchedule(LeafSystem):
@@ -38,13 +43,12 @@ class FrictionSchedule(LeafSystem):
 
     Drake combines the frictions of two touching geometries as 2·μ1·μ2/(μ1 + μ2), so
     every proximity geometry of the plant gets the scheduled μ: the friction in force
-    at any foot contact is then exactly the scheduled value.
+    at any foot contact is then exactly the scheduled value. It has no ports: it changes
+    the SceneGraph's context between steps (`ApplyToContext`).
 
     .. pydrake_system::
 
         name: FrictionSchedule
-        output_ports:
-        - friction_coefficient
 
     Args:
         plant, scene_graph: the plant and its SceneGraph, in the same diagram.
@@ -59,9 +63,7 @@ class FrictionSchedule(LeafSystem):
         values: Sequence[float],
     ) -> None:
         super().__init__()
-        validate_schedule(times_s, values, "friction")
-        if min(values) < 0:
-            raise ValueError(f"friction must be non-negative, got {list(values)}")
+        FrictionConfig(list(times_s), list(values)).validate()
         self._times_s = tuple(float(t) for t in times_s)
         self._values = tuple(float(v) for v in values)
         self._plant = plant
@@ -72,13 +74,9 @@ class FrictionSchedule(LeafSystem):
             for geometry_id in inspector.GetAllGeometryIds(Role.kProximity)
             if inspector.BelongsToSource(geometry_id, plant.get_source_id())
         )
-        self.DeclareVectorOutputPort("friction_coefficient", 1, self.CalcFrictionCoefficient)
 
     def friction_at(self, time: float) -> float:
         return piecewise_linear(self._times_s, self._values, time)
-
-    def CalcFrictionCoefficient(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self.friction_at(context.get_time()))
 
     def ApplyToContext(self, root_context: Context) -> None:
         mu = self.friction_at(root_context.get_time())
@@ -100,6 +98,18 @@ class FrictionSchedule(LeafSystem):
                 updated,
                 RoleAssign.kReplace,
             )
+
+
+def AddFrictionSchedule(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    config: FrictionConfig,
+) -> FrictionSchedule:
+    """Adds the schedule of `config` as the system "friction"."""
+    return builder.AddNamedSystem(
+        "friction", FrictionSchedule(plant, scene_graph, config.times_s, config.values)
+    )
 
 
 def friction_in_force(scene_graph: SceneGraph, root_context: Context) -> list[float]:

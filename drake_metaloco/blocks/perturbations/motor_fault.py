@@ -1,26 +1,51 @@
 """A blocked motor: a joint frozen at an angle over an interval."""
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: yaml_load_typed needs MotorFaultConfig's real types.
+import dataclasses
 import math
+from typing import Optional
 
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem
 
 from drake_metaloco import robot
+from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
+
+
+@dataclasses.dataclass
+class MotorFaultConfig:
+    """A joint blocked at `angle_rad` (None: where it is) during [start_s, end_s)."""
+
+    joint: str = "front_right_hip_pitch"
+    angle_rad: Optional[float] = None  # noqa: UP045 (yaml_load_typed)
+    start_s: float = 0.0
+    end_s: float = math.inf
+
+    def validate(self) -> None:
+        """Raises ConfigError naming the first impossible value and its valid range."""
+        if self.joint not in robot.JOINT_NAMES:
+            raise ConfigError(
+                f"unknown joint {self.joint!r}; valid joints: {', '.join(robot.JOINT_NAMES)}"
+            )
+        kind = robot.joint_type(self.joint)
+        lower, upper = robot.POSITION_LOWER_LIMITS[kind], robot.POSITION_UPPER_LIMITS[kind]
+        if self.angle_rad is not None:
+            check_number(self.angle_rad, f"blocked angle of {self.joint}", lower, upper)
+        check_number(self.start_s, f"motor fault of {self.joint}: start_s", 0.0, MAX_TIME_S)
+        if not self.end_s > self.start_s:
+            raise ConfigError(f"motor fault of {self.joint}: end_s must be after start_s")
 
 
 class MotorFault(LeafSystem):
     """Freezes one joint at `angle_rad` during [start_s, end_s), whatever the PD commands.
 
     At `start_s` the joint is set to `angle_rad` (or kept where it is when None) with zero
-    rate and locked; the plant then ignores its actuator. At `end_s` it is unlocked.
+    rate and locked; the plant then ignores its actuator. At `end_s` it is unlocked. It
+    has no ports: it changes the plant's context between steps (`ApplyToContext`).
 
     .. pydrake_system::
 
         name: MotorFault
-        output_ports:
-        - locked
 
     Args:
         plant: the SpotMicro plant.
@@ -38,34 +63,15 @@ class MotorFault(LeafSystem):
         end_s: float = math.inf,
     ) -> None:
         super().__init__()
-        if joint_name not in robot.JOINT_NAMES:
-            raise ValueError(
-                f"unknown joint {joint_name!r}; valid joints: {', '.join(robot.JOINT_NAMES)}"
-            )
-        joint_type = robot.joint_type(joint_name)
-        lower, upper = (
-            robot.POSITION_LOWER_LIMITS[joint_type],
-            robot.POSITION_UPPER_LIMITS[joint_type],
-        )
-        if angle_rad is not None and not lower <= angle_rad <= upper:
-            raise ValueError(
-                f"blocked angle {angle_rad} rad of {joint_name} is outside its limits "
-                f"[{lower}, {upper}]"
-            )
-        if end_s <= start_s:
-            raise ValueError(f"motor fault of {joint_name}: end_s must be after start_s")
+        MotorFaultConfig(joint_name, angle_rad, start_s, end_s).validate()
         self._plant = plant
         self._joint = plant.GetJointByName(joint_name)
         self._angle_rad = angle_rad
         self._start_s = start_s
         self._end_s = end_s
-        self.DeclareVectorOutputPort("locked", 1, self.CalcLocked)
 
     def locked_at(self, time: float) -> bool:
         return self._start_s <= time < self._end_s
-
-    def CalcLocked(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, float(self.locked_at(context.get_time())))
 
     def ApplyToContext(self, root_context: Context) -> None:
         plant_context = self._plant.GetMyMutableContextFromRoot(root_context)
@@ -77,3 +83,13 @@ class MotorFault(LeafSystem):
             self._joint.Lock(plant_context)
         elif not should_lock and self._joint.is_locked(plant_context):
             self._joint.Unlock(plant_context)
+
+
+def AddMotorFault(
+    builder: DiagramBuilder, plant: MultibodyPlant, config: MotorFaultConfig
+) -> MotorFault:
+    """Adds the fault of `config` as the system "motor_fault_<joint>"."""
+    return builder.AddNamedSystem(
+        f"motor_fault_{config.joint}",
+        MotorFault(plant, config.joint, config.angle_rad, config.start_s, config.end_s),
+    )
