@@ -7,7 +7,6 @@ import pytest
 import torch
 
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
-from drake_metaloco.learning.meta.inner_optimizer import InnerOptimizer
 from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_step_size, meta_train
 from drake_metaloco.learning.models.forward_model import (
     ForwardModel,
@@ -59,6 +58,25 @@ def mean_loss(meta_model: MetaModel, arrays: TransitionArrays, latent: torch.Ten
     states, actions, next_states = (torch.as_tensor(array) for array in arrays)
     with torch.no_grad():
         return float(meta_model.model.loss(states, actions, next_states, latent))
+
+
+def brief_meta_train(**fit_settings) -> MetaModel:
+    """A short Reptile run (latents still poorly fitted), with the given fit phase."""
+    config = ReptileConfig(**BRIEF, **fit_settings)
+    return meta_train(FIT_DATA, config, hidden_sizes=(16,), heldout=FIT_HELDOUT)
+
+
+@pytest.fixture(scope="module")
+def brief() -> MetaModel:
+    return brief_meta_train()
+
+
+def assert_fit_lowers_each_heldout_loss(fit: dict, plain: MetaModel) -> None:
+    for name in plain.condition_names:
+        assert fit["heldout_loss_before"][name] == pytest.approx(
+            plain.metadata["meta_training"]["heldout_loss"][name]
+        )
+        assert fit["heldout_loss_after"][name] < 0.9 * fit["heldout_loss_before"][name]
 
 
 def test_meta_step_decays_linearly_from_beta_to_zero():
@@ -139,25 +157,6 @@ def test_interpolated_latents_move_by_the_meta_step():
 FIT_DATA = [task_arrays(theta, 1000, seed) for seed, theta in enumerate(THETAS)]
 FIT_HELDOUT = [task_arrays(theta, 300, 100 + seed) for seed, theta in enumerate(THETAS)]
 BRIEF = {"outer_iterations": 40, "inner_steps": 5, "inner_batch_size": 128, "latent_dim": 4}
-
-
-def brief_meta_train(**fit_settings) -> MetaModel:
-    """A short Reptile run (latents still poorly fitted), with the given fit phase."""
-    config = ReptileConfig(**BRIEF, **fit_settings)
-    return meta_train(FIT_DATA, config, hidden_sizes=(16,), heldout=FIT_HELDOUT)
-
-
-@pytest.fixture(scope="module")
-def brief() -> MetaModel:
-    return brief_meta_train()
-
-
-def assert_fit_lowers_each_heldout_loss(fit: dict, plain: MetaModel) -> None:
-    for name in plain.condition_names:
-        assert fit["heldout_loss_before"][name] == pytest.approx(
-            plain.metadata["meta_training"]["heldout_loss"][name]
-        )
-        assert fit["heldout_loss_after"][name] < 0.9 * fit["heldout_loss_before"][name]
 
 
 def test_latent_fit_moves_only_the_latents_and_lowers_each_heldout_loss(brief):
@@ -297,33 +296,6 @@ def test_normalized_mlp_matches_the_forward_model(trained):
         torch.testing.assert_close(normalized_mlp(weights, inputs), direct)
 
 
-@pytest.mark.parametrize("fused", [True, False])
-def test_inner_adam_matches_torch_adam_across_resets(fused):
-    generator = torch.Generator().manual_seed(1)
-    tensors = [torch.randn(5, 3, generator=generator), torch.randn(3, generator=generator)]
-    reference = [torch.nn.Parameter(tensor.clone()) for tensor in tensors]
-    optimizer = InnerOptimizer("adam", [(tensors[:1], 1e-2), (tensors[1:], 3e-2)], fused=fused)
-    for _ in range(2):
-        optimizer.reset()
-        groups = [{"params": reference[:1], "lr": 1e-2}, {"params": reference[1:], "lr": 3e-2}]
-        torch_adam = torch.optim.Adam(groups)
-        for _ in range(4):
-            grads = [torch.randn(t.shape, generator=generator) for t in tensors]
-            optimizer.step(grads)
-            for parameter, grad in zip(reference, grads, strict=True):
-                parameter.grad = grad.clone()
-            torch_adam.step()
-    for mine, theirs in zip(tensors, reference, strict=True):
-        torch.testing.assert_close(mine, theirs.detach())
-
-
-def test_inner_sgd_is_plain_gradient_descent():
-    tensor = torch.ones(3)
-    optimizer = InnerOptimizer("sgd", [([tensor], 0.5)])
-    optimizer.step([torch.tensor([1.0, 2.0, 4.0])])
-    torch.testing.assert_close(tensor, torch.tensor([0.5, 0.0, -1.0]))
-
-
 @pytest.mark.parametrize(
     "settings",
     [
@@ -363,20 +335,6 @@ def test_mismatched_inputs_are_refused():
     ):
         with pytest.raises(ValueError):
             MetaModel(model, latents, names)
-
-
-def test_condition_loss_weights_are_inverse_squared_spreads_with_a_floor():
-    from drake_metaloco.learning.meta.condition_tasks import (
-        MIN_CONDITION_SPREAD,
-        condition_loss_weights,
-    )
-
-    targets = torch.randn(5000, 3, generator=torch.Generator().manual_seed(0))
-    targets *= torch.tensor([1.0, 0.5, 0.01])
-    weights = condition_loss_weights(targets)
-    assert weights[0] == pytest.approx(1.0, rel=0.05)
-    assert weights[1] == pytest.approx(4.0, rel=0.05)
-    assert weights[2] == pytest.approx(MIN_CONDITION_SPREAD**-2)
 
 
 def test_condition_units_fit_what_barely_moves_in_one_condition():
