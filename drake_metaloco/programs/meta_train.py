@@ -135,6 +135,46 @@ class Condition:
     nominal_joint_positions: tuple[float, ...] | None
 
 
+def transitions_after_the_loss(dataset: TransitionDataset, directory: Path) -> TransitionDataset:
+    """The transitions of an expert told of a leg loss from the loss on: its own training
+    episodes cut at the step its scenario's amputation drew for their seed (an episode
+    that ended before it dropped), the episodes it was fine-tuned from kept whole."""
+    from drake_metaloco.blocks.perturbations.amputation import random_loss_step
+    from drake_metaloco.learning.dataset import TransitionArrays
+    from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
+    from drake_metaloco.programs.train import LOG_FILE
+    from drake_metaloco.programs.train_recipe import TrainingConfig
+    from drake_metaloco.scenario import load_scenario
+
+    training = json.loads((directory / EXPERT_CONFIG_FILE).read_text())["training"]
+    amputations = load_scenario(TrainingConfig.from_dict(training["config"]).condition).amputations
+    if len(amputations) != 1:
+        raise MetaTrainingError(f"{directory}: an expert told of a loss needs one amputation")
+    (amputation,) = amputations
+    with (directory / LOG_FILE).open() as file:
+        seeds = [int(row["seed"]) for row in csv.DictReader(file)]
+    first_own = dataset.num_episodes - len(seeds)
+    if first_own < 0:
+        raise MetaTrainingError(f"{directory}: more logged episodes than in its dataset")
+    trimmed = TransitionDataset(
+        dataset.state_dim, dataset.action_dim, heldout_fraction=dataset.heldout_fraction
+    )
+    for index in range(dataset.num_episodes):
+        episode = dataset.episode(index)
+        if index >= first_own:
+            seed = seeds[index - first_own]
+            start = (
+                random_loss_step(amputation.random_start_s, seed)
+                if amputation.random_start_s
+                else round(amputation.start_s / CONTROL_PERIOD_S)
+            )
+            if episode.num_transitions <= start:
+                continue
+            episode = TransitionArrays(*(array[start:] for array in episode))
+        trimmed.add_episode(episode.states, episode.actions, episode.next_states)
+    return trimmed
+
+
 def expert_conditions(
     experts: list[str], datasets: list[TransitionDataset], directories: list[Path], mirror: bool
 ) -> list[Condition]:
@@ -149,9 +189,13 @@ def expert_conditions(
     conditions = []
     for name, dataset, directory in zip(experts, datasets, directories, strict=True):
         _, mpc_config = load_expert(directory)
-        # An expert told of a loss plans in its stance once the leg is gone: so does its
-        # condition here, whose data are mostly after the loss.
-        center = mpc_config.stance_after_loss or mpc_config.nominal_joint_positions
+        center = mpc_config.nominal_joint_positions
+        if mpc_config.stance_after_loss is not None:
+            # An expert told of a loss: its condition is the walk after the loss, in the
+            # stance it planned in then (before the loss it walked on four legs, which
+            # is the default condition's).
+            center = mpc_config.stance_after_loss
+            dataset = transitions_after_the_loss(dataset, directory)
         if not mirror:
             conditions.append(Condition(name, dataset, center))
             continue

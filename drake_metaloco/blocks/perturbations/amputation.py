@@ -49,6 +49,12 @@ class AmputationConfig:
                 raise ConfigError("amputation random_start_s: need low <= high")
 
 
+def random_loss_step(random_start_s: Sequence[float], seed: int) -> int:
+    """The 50 Hz step at which an episode of `seed` loses the leg, for `random_start_s`."""
+    low, high = (round(t / CONTROL_PERIOD_S) for t in random_start_s)
+    return int(np.random.default_rng([seed, 0xA4B7]).integers(low, high + 1))
+
+
 class Amputation(LeafSystem):
     """Removes a leg's lower part (calf and foot) from `start_s` on.
 
@@ -111,8 +117,7 @@ class Amputation(LeafSystem):
     def SetSeed(self, context: Context, seed: int) -> None:
         if self._random_start_s is None:
             return
-        low, high = (round(t / CONTROL_PERIOD_S) for t in self._random_start_s)
-        step = np.random.default_rng([seed, 0xA4B7]).integers(low, high + 1)
+        step = random_loss_step(self._random_start_s, seed)
         self.set_start_time(context, float(step * CONTROL_PERIOD_S))  # on the 50 Hz grid
 
     def start_time(self, context: Context) -> float:
