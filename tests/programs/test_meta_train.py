@@ -266,3 +266,27 @@ def test_pooled_training_writes_an_expert_of_all_conditions(tiny_experts, tmp_pa
     controller = make_controller(f"expert:{out}")
     assert controller.model.config.latent_dim == 0
     EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller)).run(duration_s=0.1)
+
+
+def test_an_expert_told_of_a_loss_gives_its_condition_the_walk_after_the_loss(tmp_path):
+    from drake_metaloco.blocks.perturbations.amputation import random_loss_step
+    from drake_metaloco.learning.dataset import TransitionDataset
+    from drake_metaloco.programs.meta_train import transitions_after_the_loss
+
+    seeds = [200000, 200001, 200002]
+    (tmp_path / "expert.json").write_text(
+        json.dumps({"training": {"config": {"condition": "leg_loss_front_right"}}})
+    )
+    (tmp_path / "training_log.csv").write_text(
+        "episode,seed\n" + "".join(f"{i},{s}\n" for i, s in enumerate(seeds))
+    )
+    dataset = TransitionDataset(34, 12)
+    dataset.add_episode(np.zeros((501, 34)), np.zeros((500, 12)))  # fine-tuned from: whole
+    steps = [random_loss_step([1.0, 7.0], seed) for seed in seeds]
+    for index, step in enumerate(steps):
+        length = 500 if index < 2 else step - 1  # the last one fell before its loss
+        states = np.arange(length + 1, dtype=float)[:, None] * np.ones((1, 34))
+        dataset.add_episode(states, np.zeros((length, 12)))
+    after = transitions_after_the_loss(dataset, tmp_path)
+    assert after.episode_lengths == [500, 500 - steps[0], 500 - steps[1]]
+    assert after.episode(1).states[0, 0] == steps[0]  # begins at the loss step
