@@ -32,8 +32,6 @@ from drake_metaloco.blocks.controllers.mpc import (
     EXPERT_CONFIG_FILE,
     EXPERT_MODEL_FILE,
     load_expert,
-    resolve_expert,
-    shipped_experts,
 )
 from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
 from drake_metaloco.learning.dataset import TransitionDataset
@@ -42,6 +40,12 @@ from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_train
 from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
 from drake_metaloco.programs.artifacts import atomic_write_text, git_commit, portable_path
+from drake_metaloco.programs.meta_conditions import (
+    Condition,
+    MetaTrainingError,
+    expert_conditions,
+    load_expert_datasets,
+)
 from drake_metaloco.programs.recipes import (
     RECIPE_FILE,
     apply_overrides,
@@ -51,11 +55,6 @@ from drake_metaloco.programs.recipes import (
     recipe_parser,
     recipe_text,
 )
-from drake_metaloco.programs.train import DATASET_FILE
-
-
-class MetaTrainingError(ValueError):
-    """Unknown experts, missing datasets or bad settings."""
 
 
 @dataclasses.dataclass
@@ -101,118 +100,8 @@ class MetaTrainingRecipe:
         return dataclasses.asdict(self)
 
 
-def load_expert_datasets(experts: list[str]) -> tuple[list[TransitionDataset], list[Path]]:
-    datasets, directories = [], []
-    for name in experts:
-        try:
-            directory = resolve_expert(name)
-        except FileNotFoundError:
-            raise MetaTrainingError(
-                f"no expert {name!r}; shipped experts: {', '.join(shipped_experts()) or 'none'}"
-            ) from None
-        path = directory / DATASET_FILE
-        if not path.is_file():
-            raise MetaTrainingError(f"expert {name!r} has no {DATASET_FILE} in {directory}")
-        try:
-            datasets.append(TransitionDataset.load(path))
-        except ValueError as error:
-            raise MetaTrainingError(f"cannot read {path}: {error}") from None
-        directories.append(directory)
-    return datasets, directories
-
-
-MIRRORED_SUFFIX = "_mirrored"
 META_LOG_FILE = "meta_training_log.csv"
 META_CURVE_FILE = "meta_learning_curve.png"
-
-
-@dataclasses.dataclass
-class Condition:
-    """One meta-training condition: its data and the action-box centre its expert used."""
-
-    name: str
-    dataset: TransitionDataset
-    nominal_joint_positions: tuple[float, ...] | None
-
-
-def transitions_after_the_loss(dataset: TransitionDataset, directory: Path) -> TransitionDataset:
-    """The transitions of an expert told of a leg loss from the loss on: its own training
-    episodes cut at the step its scenario's amputation drew for their seed (an episode
-    that ended before it dropped), the episodes it was fine-tuned from kept whole."""
-    from drake_metaloco.blocks.perturbations.amputation import random_loss_step
-    from drake_metaloco.learning.dataset import TransitionArrays
-    from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
-    from drake_metaloco.programs.train import LOG_FILE
-    from drake_metaloco.programs.train_recipe import TrainingConfig
-    from drake_metaloco.scenario import load_scenario
-
-    training = json.loads((directory / EXPERT_CONFIG_FILE).read_text())["training"]
-    amputations = load_scenario(TrainingConfig.from_dict(training["config"]).condition).amputations
-    if len(amputations) != 1:
-        raise MetaTrainingError(f"{directory}: an expert told of a loss needs one amputation")
-    (amputation,) = amputations
-    with (directory / LOG_FILE).open() as file:
-        seeds = [int(row["seed"]) for row in csv.DictReader(file)]
-    first_own = dataset.num_episodes - len(seeds)
-    if first_own < 0:
-        raise MetaTrainingError(f"{directory}: more logged episodes than in its dataset")
-    trimmed = TransitionDataset(
-        dataset.state_dim, dataset.action_dim, heldout_fraction=dataset.heldout_fraction
-    )
-    for index in range(dataset.num_episodes):
-        episode = dataset.episode(index)
-        if index >= first_own:
-            seed = seeds[index - first_own]
-            start = (
-                random_loss_step(amputation.random_start_s, seed)
-                if amputation.random_start_s
-                else round(amputation.start_s / CONTROL_PERIOD_S)
-            )
-            if episode.num_transitions <= start:
-                continue
-            episode = TransitionArrays(*(array[start:] for array in episode))
-        trimmed.add_episode(episode.states, episode.actions, episode.next_states)
-    return trimmed
-
-
-def expert_conditions(
-    experts: list[str], datasets: list[TransitionDataset], directories: list[Path], mirror: bool
-) -> list[Condition]:
-    """One condition per expert; with `mirror`, every expert's data mirrored left for
-    right too: added to its own condition when the expert's scenario is its own mirror
-    image (flat ground: twice the data), else as a condition of its own, NAME_mirrored
-    (a push to the other side, the other leg missing), with the mirrored stance."""
-    from drake_metaloco.blocks.observation import action_mirror, observation_mirror
-    from drake_metaloco.learning.mirror import mirror_dataset, with_mirror_images
-    from drake_metaloco.scenario import is_own_mirror_image, load_scenario
-
-    conditions = []
-    for name, dataset, directory in zip(experts, datasets, directories, strict=True):
-        _, mpc_config = load_expert(directory)
-        center = mpc_config.nominal_joint_positions
-        if mpc_config.stance_after_loss is not None:
-            # An expert told of a loss: its condition is the walk after the loss, in the
-            # stance it planned in then (before the loss it walked on four legs, which
-            # is the default condition's).
-            center = mpc_config.stance_after_loss
-            dataset = transitions_after_the_loss(dataset, directory)
-        if not mirror:
-            conditions.append(Condition(name, dataset, center))
-            continue
-        condition_name = json.loads((directory / "expert.json").read_text())["training"]["config"][
-            "condition"
-        ]
-        if is_own_mirror_image(load_scenario(condition_name)) and center is None:
-            doubled = with_mirror_images(dataset, observation_mirror(), action_mirror())
-            conditions.append(Condition(name, doubled, center))
-        else:
-            mirrored = mirror_dataset(dataset, observation_mirror(), action_mirror())
-            mirrored_center = (
-                None if center is None else tuple(robot.mirrored_joint_positions(center))
-            )
-            conditions.append(Condition(name, dataset, center))
-            conditions.append(Condition(name + MIRRORED_SUFFIX, mirrored, mirrored_center))
-    return conditions
 
 
 def run_meta_training(

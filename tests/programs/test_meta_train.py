@@ -271,7 +271,7 @@ def test_pooled_training_writes_an_expert_of_all_conditions(tiny_experts, tmp_pa
 def test_an_expert_told_of_a_loss_gives_its_condition_the_walk_after_the_loss(tmp_path):
     from drake_metaloco.blocks.perturbations.amputation import random_loss_step
     from drake_metaloco.learning.dataset import TransitionDataset
-    from drake_metaloco.programs.meta_train import transitions_after_the_loss
+    from drake_metaloco.programs.meta_conditions import transitions_after_the_loss
 
     seeds = [200000, 200001, 200002]
     (tmp_path / "expert.json").write_text(
