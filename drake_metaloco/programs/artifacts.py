@@ -2,12 +2,43 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
+import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import torch
+
+#: The exit code of a program stopped by Ctrl-C (128 + SIGINT, as shells report it).
+INTERRUPTED_EXIT_CODE = 130
+
+
+def interrupted(what_remains: str) -> int:
+    """One line on stderr saying what an interrupted program leaves; its exit code."""
+    print(f"interrupted: {what_remains}", file=sys.stderr)
+    return INTERRUPTED_EXIT_CODE
+
+
+@contextlib.contextmanager
+def deferred_interrupts() -> Iterator[None]:
+    """Holds Ctrl-C until the block is done: files written together (a checkpoint's
+    dataset, state and log) are then never left half-updated by an interrupt."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
 
 
 def atomic_write_text(path: Path, text: str) -> None:

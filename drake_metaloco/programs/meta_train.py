@@ -39,7 +39,12 @@ from drake_metaloco.learning.meta.adaptation import AdaptationConfig
 from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_train
 from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
-from drake_metaloco.programs.artifacts import atomic_write_text, git_commit, portable_path
+from drake_metaloco.programs.artifacts import (
+    atomic_write_text,
+    git_commit,
+    interrupted,
+    portable_path,
+)
 from drake_metaloco.programs.meta_conditions import (
     Condition,
     MetaTrainingError,
@@ -356,6 +361,8 @@ def main(argv: list[str] | None = None) -> int:
     except (MetaTrainingError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return interrupted(f"no model written in {args.out} (it is written at the end)")
     print(f"{', '.join(recipe.experts)}: {provenance['wall_time_s']:.0f} s; wrote the {done}")
     return 0
 

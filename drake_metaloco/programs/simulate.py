@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import sys
@@ -28,6 +29,7 @@ from drake_metaloco.blocks.controllers import (
 )
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner, episode_metrics
+from drake_metaloco.programs.artifacts import interrupted
 from drake_metaloco.scenario import (
     Scenario,
     ScenarioError,
@@ -44,7 +46,15 @@ def shared_meshcat() -> Meshcat:
     """One Meshcat server per process, on a free port; it needs no display."""
     global _meshcat
     if _meshcat is None:
-        _meshcat = Meshcat(MeshcatParams(port=0))
+        # Its "listening at http://localhost:PORT" line points at a server that is gone
+        # when the command ends (the replay is a file): not worth a line on stderr.
+        drake_logger = logging.getLogger("drake")
+        level = drake_logger.level
+        drake_logger.setLevel(logging.WARNING)
+        try:
+            _meshcat = Meshcat(MeshcatParams(port=0))
+        finally:
+            drake_logger.setLevel(level)
     return _meshcat
 
 
@@ -237,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return interrupted("no replay or metrics written")
     print(_summary(metrics))
     if args.metrics_json is not None:
         _write_atomically(args.metrics_json, json.dumps(_json_safe(metrics), indent=2) + "\n")

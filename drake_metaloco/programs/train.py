@@ -48,7 +48,13 @@ from drake_metaloco.learning.models.forward_model import (
     fit_forward_model,
 )
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
-from drake_metaloco.programs.artifacts import atomic_torch_save, atomic_write_text, git_commit
+from drake_metaloco.programs.artifacts import (
+    atomic_torch_save,
+    atomic_write_text,
+    deferred_interrupts,
+    git_commit,
+    interrupted,
+)
 from drake_metaloco.programs.recipes import (
     RECIPE_FILE,
     RecipeError,
@@ -347,19 +353,22 @@ def train(
         unit="episode",
         file=sys.stderr,
     )
-    while trainer.next_episode < trainer.total_episodes:
-        row = trainer.run_episode()
-        trainer.save_checkpoint()
-        bar.update(1)
-        bar.set_postfix(
-            kind=row["controller"],
-            distance=f"{row['distance_m']:.2f}",
-            fell=row["fell"],
-            heldout=f"{row['heldout_loss']:.3g}",
-        )
-        if trainer.next_episode % 5 == 0 or trainer.next_episode == trainer.total_episodes:
-            trainer.plot_learning_curve()
-    bar.close()
+    try:
+        while trainer.next_episode < trainer.total_episodes:
+            row = trainer.run_episode()
+            with deferred_interrupts():
+                trainer.save_checkpoint()
+            bar.update(1)
+            bar.set_postfix(
+                kind=row["controller"],
+                distance=f"{row['distance_m']:.2f}",
+                fell=row["fell"],
+                heldout=f"{row['heldout_loss']:.3g}",
+            )
+            if trainer.next_episode % 5 == 0 or trainer.next_episode == trainer.total_episodes:
+                trainer.plot_learning_curve()
+    finally:
+        bar.close()
     if resume and trainer.next_episode >= trainer.total_episodes:
         # A run resumed with fewer or as many episodes as it has: record that as its end.
         trainer.save_checkpoint()
@@ -391,6 +400,11 @@ def main(argv: list[str] | None = None) -> int:
     except (TrainingError, ScenarioError, RecipeError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Checkpoints are written after each episode, file by file through renames.
+        return interrupted(
+            f"the run in {args.out} continues from its last finished episode with the same command"
+        )
     mpc_rows = [row for row in trainer.rows if row["controller"] == "mpc"][-10:]
     print(
         f"{trainer.next_episode} episodes in {trainer.elapsed_s / 60:.1f} min; expert in {args.out}"

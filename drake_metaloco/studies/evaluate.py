@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from drake_metaloco.blocks.controllers import ControllerError
+from drake_metaloco.programs.artifacts import interrupted
 from drake_metaloco.scenario import ScenarioError
 from drake_metaloco.studies.registry import STUDIES, get_study
 from drake_metaloco.studies.runner import (
@@ -226,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     except (EvaluationError, ScenarioError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return interrupted("the episodes done are in episodes.csv; the same command runs the rest")
     out = args.out or Path("results") / args.study
     print((out / "report.md").read_text())
     return 0

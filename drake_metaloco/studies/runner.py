@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import signal
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -110,6 +111,12 @@ def _init_worker() -> None:
     set_torch_threads(1)  # one thread per worker process: the threading rule
 
 
+def _init_pool_worker() -> None:
+    # Ctrl-C is the main process's to handle: it terminates the pool, workers stay quiet.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker()
+
+
 def _run_task_in_worker(task: EpisodeTask) -> tuple[dict[str, Any], dict | None]:
     _init_worker()
     return run_task(task)
@@ -163,7 +170,7 @@ def run_tasks(
         import multiprocessing
 
         context = multiprocessing.get_context("fork")
-        with context.Pool(workers, initializer=_init_worker) as pool:
+        with context.Pool(workers, initializer=_init_pool_worker) as pool:
             for result in pool.imap_unordered(run_task, tasks):
                 finish(result)
     bar.close()

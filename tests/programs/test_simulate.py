@@ -202,3 +202,29 @@ def test_simulate_applies_the_threading_rule(threads, tmp_path):
         assert torch.get_num_threads() == (threads or DEFAULT_TORCH_THREADS)
     finally:
         torch.set_num_threads(1)
+
+
+def _interrupt_when(process: subprocess.Popen, ready, timeout_s: float = 90.0) -> None:
+    """Sends Ctrl-C (SIGINT) once `ready()` holds."""
+    import signal
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not ready() and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+
+
+def test_ctrl_c_exits_130_in_one_line_and_leaves_no_output(tmp_path):
+    import time
+
+    replay, metrics = tmp_path / "replay.html", tmp_path / "metrics.json"
+    command = [sys.executable, "-m", "drake_metaloco.simulate", "--controller", "stand"]
+    command += ["--duration", "600", "--output", str(replay), "--metrics-json", str(metrics)]
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    started = time.monotonic()
+    _interrupt_when(process, lambda: time.monotonic() - started > 8.0)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert stderr.strip().splitlines() == ["interrupted: no replay or metrics written"]
+    assert not replay.exists() and not metrics.exists()

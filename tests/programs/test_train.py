@@ -199,3 +199,38 @@ def test_the_same_command_continues_a_run_and_refuses_a_changed_recipe(tmp_path,
     assert expert["training"]["command"] == (
         f"python -m drake_metaloco.train --recipe {out / 'recipe.yaml'} --out {out}"
     )
+
+
+def test_ctrl_c_keeps_the_last_checkpoint_and_the_same_command_continues(tmp_path):
+    import signal
+    import time
+
+    from drake_metaloco.programs.train import main
+
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text(
+        "episodes: 50\nrandom_episodes: 1\nepisode_duration_s: 0.3\nepochs_per_episode: 1\n"
+        "mpc: {planner_options: {population: 8, iterations: 1, horizon: 2}}\n"
+    )
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "drake_metaloco.train", "--recipe", str(recipe)]
+    process = subprocess.Popen([*command, "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and not (out / "checkpoint.pt").exists():
+        time.sleep(0.2)
+    time.sleep(0.5)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr[-3000:]
+    lines = [line for line in stderr.splitlines() if "interrupted" in line or "Trace" in line]
+    assert lines == [
+        f"interrupted: the run in {out} continues from its last finished episode with the "
+        "same command"
+    ]
+    logged = (out / "training_log.csv").read_text().splitlines()
+    done = len(logged) - 1  # episodes finished, 1 random + MPC
+    assert done >= 1
+    extended = f"episodes={done}"  # one MPC episode more than it has
+    assert main(["--recipe", str(recipe), "--set", extended, "--out", str(out)]) == 0
+    rows = (out / "training_log.csv").read_text().splitlines()
+    assert rows[: len(logged)] == logged and len(rows) == len(logged) + 1
