@@ -228,3 +228,12 @@ def test_ctrl_c_exits_130_in_one_line_and_leaves_no_output(tmp_path):
     assert process.returncode == 130
     assert stderr.strip().splitlines() == ["interrupted: no replay or metrics written"]
     assert not replay.exists() and not metrics.exists()
+
+
+def test_one_entry_point_runs_every_program_and_names_them():
+    run = [sys.executable, "-m", "drake_metaloco"]
+    listed = subprocess.run([*run, "simulate", "--list"], capture_output=True, text=True)
+    assert listed.returncode == 0 and "amputation" in listed.stdout
+    wrong = subprocess.run([*run, "simulat"], capture_output=True, text=True)
+    assert wrong.returncode == 2 and "Traceback" not in wrong.stderr
+    assert "unknown command 'simulat'" in wrong.stderr and "meta_train" in wrong.stderr
