@@ -7,23 +7,13 @@ optimiser steps on minibatches of D_i updating θ and C_i, then moves θ* a deca
 towards θ: θ* ← θ* + (1 − n/N_outer)·β·(θ − θ*). C_i keeps its inner-loop value (it belongs
 to condition i; the outer step only averages the shared weights).
 
-Choices where the paper, its text and the authors' code differ (docs/reference-values.md):
-
-- Inner optimiser: Algorithm 3 writes SGD, the text says Adam, the authors' code used SGD
-  at lr 1e-4 on a *summed* squared error (over minibatches of 32 rows × 33 state entries).
-  Our loss is the *mean* (``ForwardModel.loss``), whose gradient is 1/(rows · state_dim) of
-  the sum's, so the same SGD step is lr ≈ 1e-4 · 32 · 33 ≈ 0.1 here: the default is SGD
-  at 0.1. SGD at 1e-4 on the mean loss does not learn (four synthetic tasks: held-out
-  loss 0.7–1.3 after 300 outer iterations, against 0.004–0.007 at 0.1).
-  ``inner_optimizer="adam"`` (state reset every outer iteration) is insensitive to the
-  loss scale but needs ~1e-3: at 1e-4 it was still at 0.02–0.36 after 2000 iterations.
-- "500 samples per inner step": one step on 500 rows here; the authors' code walked the
-  500 rows in minibatches of 32 (15 small steps per inner step).
-- The authors' code also interpolated C_i with the outer step (their embeddings were in
-  the state dict); ``interpolate_latents=True`` reproduces that, the default follows the
-  algorithm as printed.
-- Minibatches are drawn with replacement (``torch.randint``): the same as without for
-  datasets much larger than the batch, and O(batch) instead of O(dataset) per step.
+Where the paper, its text and the authors' code differ (docs/reference-values.md), the
+choices are ``ReptileConfig``'s fields (documented there): the inner optimiser (SGD at 0.1
+on the *mean* squared error is the authors' SGD at 1e-4 on their *summed* one; Adam at
+~1e-3 is insensitive to the loss scale), one inner step on 500 rows, minibatches drawn
+with replacement, and the latents kept out of the outer interpolation unless
+``interpolate_latents``. What each choice measured is in the README's meta-learning
+section.
 
 Efficiency: one working copy of the weights is allocated once; every outer iteration
 copies θ* into it, steps it with a small hand-written foreach Adam/SGD (state zeroed, not
