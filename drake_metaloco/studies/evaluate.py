@@ -66,7 +66,9 @@ def evaluate(
     check_executor(executor)
     if duration_s is not None and not duration_s > 0:
         raise EvaluationError(f"--duration must be positive, got {duration_s}")
-    out = out or Path("results") / study_name
+    options = {"study": study_name, "episodes": episodes, "seed": seed, "duration_s": duration_s}
+    out = out or default_output(study_name, episodes, seed, duration_s, study.default_episodes)
+    _check_same_options(out, options)
     all_tasks = [
         dataclasses.replace(task, duration_s=duration_s or task.duration_s)
         for task in study.tasks(episodes, seed)
@@ -79,6 +81,7 @@ def evaluate(
             + ", ".join(rows_of_study)
         )
     (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
+    (out / OPTIONS_FILE).write_text(json.dumps(options, indent=2) + "\n")
     table = EpisodeTable(out / "episodes.csv")
     rerun_keys = {task.key for task in all_tasks if task.row in rerun_rows}
     tasks = [t for t in all_tasks if t.key in rerun_keys or t.key not in table.done_keys]
@@ -112,7 +115,8 @@ def evaluate(
         f"{episodes} episodes per cell, seeds from {seed}; success = the whole episode "
         "without |roll| or |pitch| > π/4. Produced by\n\n"
         f"    python -m drake_metaloco.evaluate --study {study_name} --episodes {episodes} "
-        f"--seed {seed} --out {out}\n\n{body}\n\n"
+        f"--seed {seed}{f' --duration {duration_s:g}' if duration_s else ''} --out {out}\n\n"
+        f"{body}\n\n"
         f"{_speed_section(out)}"
         + (
             f"This run: {len(tasks)} episodes in {wall_time:.0f} s on {where}.\n"
@@ -123,6 +127,49 @@ def evaluate(
     (out / "report.md").write_text(report)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     return summary
+
+
+OPTIONS_FILE = "study.json"
+
+
+def default_output(
+    study_name: str, episodes: int, seed: int, duration_s: float | None, default_episodes: int
+) -> Path:
+    """results/STUDY for the study as shipped; with other options a folder of their own
+    (results/STUDY-episodes3-seed5-duration2), so a quick run never rewrites the shipped one."""
+    parts = [study_name]
+    if episodes != default_episodes:
+        parts.append(f"episodes{episodes}")
+    if seed:
+        parts.append(f"seed{seed}")
+    if duration_s:
+        parts.append(f"duration{duration_s:g}")
+    return Path("results") / "-".join(parts)
+
+
+def _check_same_options(out: Path, options: dict[str, Any]) -> None:
+    """A folder holds one study run with one set of options: refuse to mix in another."""
+    path = out / OPTIONS_FILE
+    if not path.is_file():
+        if (out / "episodes.csv").is_file():
+            raise EvaluationError(
+                f"{out} holds episodes but no {OPTIONS_FILE}: it was not written by this "
+                "command; choose another --out"
+            )
+        return
+    saved = json.loads(path.read_text())
+    # More episodes per cell extend a run (the done ones are skipped); anything else
+    # would mix other episodes into its table or rewrite its report with a part of it.
+    changed = ", ".join(
+        f"{key} {saved.get(key)!r} there, {value!r} now"
+        for key, value in options.items()
+        if saved.get(key) != value and not (key == "episodes" and value > saved.get(key, 0))
+    )
+    if changed:
+        raise EvaluationError(
+            f"{out} holds a run with other options ({changed}); its results stay as they "
+            "are: choose another --out, or leave --out out for a folder of these options"
+        )
 
 
 def _speed_section(out: Path) -> str:
@@ -188,7 +235,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--list", action="store_true", help="list the studies and exit")
     parser.add_argument("--episodes", type=int, help="episodes per cell (default: the paper's)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, help="output directory (default results/STUDY)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        help="output directory (default results/STUDY, or results/STUDY-OPTIONS for other "
+        "--episodes/--seed/--duration)",
+    )
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--duration", type=float, help="shorten every episode (seconds)")
     parser.add_argument(
@@ -229,6 +281,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return interrupted("the episodes done are in episodes.csv; the same command runs the rest")
-    out = args.out or Path("results") / args.study
+    study = STUDIES[args.study]
+    out = args.out or default_output(
+        args.study,
+        study.default_episodes if args.episodes is None else args.episodes,
+        args.seed,
+        args.duration,
+        study.default_episodes,
+    )
     print((out / "report.md").read_text())
     return 0

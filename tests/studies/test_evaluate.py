@@ -1,6 +1,7 @@
 """The evaluation command: a study's report, resumption, re-runs, bad input."""
 
 import csv
+from pathlib import Path
 
 import pytest
 
@@ -24,7 +25,7 @@ def test_a_study_writes_its_report_and_skips_done_episodes(tmp_path, velocity_st
     assert velocity_study(out, episodes=3)["episodes_run_this_run"] == 2
     row = rows[0]["row"]
     with pytest.raises(EvaluationError, match=f"valid rows: {row}"):
-        evaluate("velocity_tracking", episodes=3, out=out, rerun_rows=["nope"])
+        evaluate("velocity_tracking", episodes=3, out=out, duration_s=0.3, rerun_rows=["nope"])
     assert len(episode_outcomes(out / "episodes.csv")) == 6
     rerun = velocity_study(out, episodes=3, rerun_rows=[row])
     assert rerun["episodes_run_this_run"] == 6
@@ -60,3 +61,24 @@ def test_unknown_study_exits_2(evaluate_cli):
     assert "Traceback" not in result.stderr
     listed = evaluate_cli("--list")
     assert [line.split()[0] for line in listed.stdout.splitlines()] == list(STUDIES)
+
+
+def test_a_run_with_other_options_never_rewrites_a_results_folder(tmp_path, velocity_study):
+    from drake_metaloco.studies.evaluate import default_output
+
+    out = tmp_path / "velocity"
+    velocity_study(out, episodes=2)
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    for options, what in (
+        ({"episodes": 2, "duration_s": 0.2}, "duration_s 0.3 there, 0.2 now"),
+        ({"episodes": 2, "seed": 4}, "seed 0 there, 4 now"),
+        ({"episodes": 1}, "episodes 2 there, 1 now"),
+    ):
+        with pytest.raises(EvaluationError, match=what):
+            velocity_study(out, **options)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    # Left to choose, a run of other options gets a folder of its own.
+    assert default_output("expert", 10, 0, None, 10) == Path("results/expert")
+    assert default_output("expert", 3, 5, 2.0, 10) == Path(
+        "results/expert-episodes3-seed5-duration2"
+    )
