@@ -9,6 +9,7 @@ The replay is a self-contained HTML page: open it in a browser, no server needed
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import logging
 import math
@@ -58,9 +59,27 @@ def shared_meshcat() -> Meshcat:
     return _meshcat
 
 
-def default_replay_path(scenario_name: str, controller: str) -> Path:
-    safe_controller = controller.replace(":", "_").replace("/", "_")
-    return Path("outputs") / f"{scenario_name}_{safe_controller}.html"
+def default_replay_path(
+    scenario_name: str,
+    controller: str,
+    *,
+    seed: int = 0,
+    duration_s: float | None = None,
+    scenario_text: str | None = None,
+    scenario_file: Path | None = None,
+) -> Path:
+    """outputs/SCENARIO_CONTROLLER.html, with the seed, duration and a digest of any
+    override in the name, so that a run with other options never replaces another's."""
+    name = f"{scenario_name}_{controller}"
+    if seed:
+        name += f"_seed{seed}"
+    if duration_s is not None:
+        name += f"_{duration_s:g}s"
+    if scenario_text or scenario_file:
+        digest = hashlib.sha1(f"{scenario_file}|{scenario_text}".encode()).hexdigest()[:8]
+        name += f"_{digest}"
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+    return Path("outputs") / f"{safe}.html"
 
 
 def scenario_controller(scenario: Scenario) -> str:
@@ -227,7 +246,14 @@ def main(argv: list[str] | None = None) -> int:
         controller = args.controller or scenario_controller(scenario)
         replay = None
         if not args.no_replay:
-            replay = args.output or default_replay_path(args.scenario, controller)
+            replay = args.output or default_replay_path(
+                args.scenario,
+                controller,
+                seed=args.seed,
+                duration_s=args.duration,
+                scenario_text=args.scenario_text,
+                scenario_file=args.scenario_file,
+            )
         # Checked before the work, so a long run never ends in an unwritable path.
         for flag, path in (("--output", replay), ("--metrics-json", args.metrics_json)):
             if path is not None:

@@ -163,7 +163,7 @@ def test_scenario_controller_is_the_default_and_the_flag_overrides_it(tmp_path):
     chosen = simulate(*common, "--controller", "random", "--metrics-json", "r.json", cwd=tmp_path)
     assert chosen.returncode == 0, chosen.stderr
     assert json.loads((tmp_path / "r.json").read_text())["controller"] == "random"
-    assert (tmp_path / "outputs" / "still_random.html").is_file()
+    assert [p.name for p in (tmp_path / "outputs").glob("still_random_0.1s_*.html")]
     broken = simulate(*common, "--scenario-text", "{controller: 'expert:nope'}", cwd=tmp_path)
     assert broken.returncode == 2 and "nope" in broken.stderr
     assert "Traceback" not in broken.stderr
@@ -237,3 +237,18 @@ def test_one_entry_point_runs_every_program_and_names_them():
     wrong = subprocess.run([*run, "simulat"], capture_output=True, text=True)
     assert wrong.returncode == 2 and "Traceback" not in wrong.stderr
     assert "unknown command 'simulat'" in wrong.stderr and "meta_train" in wrong.stderr
+
+
+def test_runs_with_other_options_get_replays_of_their_own():
+    from drake_metaloco.programs.simulate import default_replay_path
+
+    plain = default_replay_path("default", "expert:default")
+    assert plain == Path("outputs/default_expert_default.html")
+    others = {
+        default_replay_path("default", "expert:default", seed=3),
+        default_replay_path("default", "expert:default", duration_s=2.0),
+        default_replay_path("default", "expert:default", scenario_text="{duration_s: 2.0}"),
+        default_replay_path("default", "expert:default", scenario_text="{duration_s: 3.0}"),
+        default_replay_path("default", "meta:x?inner_steps=0"),
+    }
+    assert len(others) == 5 and plain not in others
