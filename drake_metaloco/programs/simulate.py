@@ -19,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 from pydrake.geometry import Meshcat, MeshcatParams
+from tqdm import tqdm
 
 from drake_metaloco.blocks.controllers import (
     DEFAULT_CONTROLLER,
@@ -30,6 +31,7 @@ from drake_metaloco.blocks.controllers import (
 )
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner, episode_metrics
+from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
 from drake_metaloco.programs.artifacts import interrupted
 from drake_metaloco.scenario import (
     Scenario,
@@ -97,12 +99,14 @@ def run(
     replay_path: Path | None = None,
     stop_on_fall: bool = True,
     condition_series_path: Path | None = None,
+    progress: bool = False,
 ) -> dict:
     """Runs one episode and returns its metrics; writes the replay if `replay_path`.
 
     The episode ends at a fall (|roll| or |pitch| > π/4) unless `stop_on_fall` is False.
     With a `meta:` controller the condition likelihoods at every step are written to
-    `condition_series_path` (CSV), whose path the metrics then give.
+    `condition_series_path` (CSV), whose path the metrics then give. `progress` shows
+    the simulated seconds on stderr as they go (the command does on a terminal).
     """
     if duration_s is not None and not duration_s > 0:
         raise ScenarioError(f"--duration must be positive, got {duration_s}")
@@ -114,12 +118,22 @@ def run(
         scenario, controller_system, meshcat=meshcat, name=f"{scenario_name}_{controller}"
     )
     runner = EpisodeRunner(systems)
-    log = runner.run(
-        duration_s=duration_s if duration_s is not None else scenario.duration_s,
-        seed=seed,
-        stop_on_fall=stop_on_fall,
-        record=replay_path is not None,
-    )
+    duration = duration_s if duration_s is not None else scenario.duration_s
+    with tqdm(
+        total=round(duration / CONTROL_PERIOD_S),
+        disable=not progress,
+        desc=f"{scenario_name} with {controller}",
+        unit="step",
+        leave=False,
+        file=sys.stderr,
+    ) as bar:
+        log = runner.run(
+            duration_s=duration,
+            seed=seed,
+            stop_on_fall=stop_on_fall,
+            record=replay_path is not None,
+            step_callback=lambda step, context: bar.update(1) if step else None,
+        )
     metrics = {"scenario": scenario_name, "controller": controller, "seed": seed}
     metrics |= {"diverged": False} | episode_metrics(log)
     if "condition_likelihoods" in log.extras:
@@ -185,7 +199,7 @@ def _summary(metrics: dict) -> str:
         f"  max |roll| {metrics['max_abs_roll_rad']:.3f} rad, max |pitch| "
         f"{metrics['max_abs_pitch_rad']:.3f} rad, desired-joint jerk RMS "
         f"{metrics['desired_joint_jerk_rms']:.3g} rad/s³",
-        f"  wall time {metrics['wall_time_s']:.2f} s ({metrics['realtime_factor']:.1f}× real time)",
+        f"  wall time {metrics['wall_time_s']:.2f} s ({metrics['realtime_factor']:.2g}× real time)",
     ]
     if "velocity_rmse_mps" in metrics:
         lines.append(
@@ -269,6 +283,7 @@ def main(argv: list[str] | None = None) -> int:
             condition_series_path=(
                 args.metrics_json.with_suffix(".conditions.csv") if args.metrics_json else None
             ),
+            progress=sys.stderr.isatty(),
         )
     except (ScenarioError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)
