@@ -22,11 +22,18 @@ class EpisodeTable:
         self.path = path
         # As written, so that rewriting the file (for a new column) changes no value's text.
         self._text_rows: list[dict[str, str]] = []
+        self._columns: list[str] | None = None
+        torn = False
         if path.is_file():
-            with path.open(newline="") as file:
-                self._text_rows = list(csv.DictReader(file))
+            text = path.read_text()
+            if text and not text.endswith("\n"):  # a row cut short by a kill: drop it
+                text, torn = text[: text.rfind("\n") + 1], True
+            reader = csv.DictReader(text.splitlines(keepends=True))
+            self._text_rows = list(reader)
+            self._columns = list(reader.fieldnames) if reader.fieldnames else None
         self.rows: list[dict[str, Any]] = [parse_row(row) for row in self._text_rows]
-        self._columns = list(self._text_rows[0]) if self._text_rows else None
+        if torn and self._columns is not None:
+            self._rewrite(self._text_rows)  # its episode runs again
 
     @property
     def done_keys(self) -> set[str]:

@@ -27,3 +27,17 @@ def test_removed_rows_are_gone_from_the_file_and_timing_columns_from_the_outcome
     assert EpisodeTable(tmp_path / "episodes.csv").done_keys == {"a", "c"}
     outcomes = episode_outcomes(tmp_path / "episodes.csv")
     assert outcomes["a"] == {"key": "a", "seed": 7, "fell": False}
+
+
+def test_a_row_cut_short_by_a_kill_is_dropped_and_its_episode_runs_again(tmp_path):
+    path = tmp_path / "episodes.csv"
+    table = EpisodeTable(path)
+    for seed in (1, 2):
+        table.append(
+            {"row": "r", "column": "c", "seed": seed, "distance_m": 1.5, "key": f"r|c|{seed}"}
+        )
+    whole = path.read_text()
+    path.write_text(whole + "r,c,3,2.2")  # killed while writing the third row
+    reread = EpisodeTable(path)
+    assert reread.done_keys == {"r|c|1", "r|c|2"}
+    assert path.read_text() == whole
