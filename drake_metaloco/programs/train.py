@@ -340,11 +340,14 @@ def train(
         if not (out / CHECKPOINT_FILE).is_file():
             raise TrainingError(f"nothing to resume in {out}: no {CHECKPOINT_FILE}")
     elif (out / CHECKPOINT_FILE).is_file():
-        raise TrainingError(f"{out} already holds a run; pass --resume or choose a new --out")
-    atomic_write_text(config_path, recipe_text(config.to_dict()))
+        raise TrainingError(
+            f"{out} already holds a run; resume it (the train command does by itself) or "
+            "choose another output directory"
+        )
     trainer = Trainer(config, out)
     if resume:
-        trainer.load_checkpoint()
+        trainer.load_checkpoint()  # refuses another recipe before anything is written
+    atomic_write_text(config_path, recipe_text(config.to_dict()))
     bar = tqdm(
         total=trainer.total_episodes,
         initial=trainer.next_episode,

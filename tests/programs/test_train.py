@@ -190,9 +190,11 @@ def test_the_same_command_continues_a_run_and_refuses_a_changed_recipe(tmp_path,
     # Again, extended: it continues from the checkpoint.
     assert main(["--recipe", str(recipe), "--set", "episodes=2", "--out", str(out)]) == 0
     assert "3 episodes" in capsys.readouterr().out
-    # Another setting: refused, the run left as it was.
+    # Another setting: refused, the run left as it was (its recipe too).
+    recorded = (out / "recipe.yaml").read_text()
     assert main(["--recipe", str(recipe), "--set", "seed=7", "--out", str(out)]) == 2
     assert "another configuration" in capsys.readouterr().err
+    assert (out / "recipe.yaml").read_text() == recorded
     assert len((out / "training_log.csv").read_text().splitlines()) == 1 + 3
     # The recorded recipe remakes the run.
     expert = json.loads((out / "expert.json").read_text())
