@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -42,10 +43,18 @@ def deferred_interrupts() -> Iterator[None]:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    """Writes `text` to a temporary file beside `path`, then renames it into place."""
-    temporary = path.with_name(path.name + ".tmp")
-    temporary.write_text(text)
-    os.replace(temporary, path)
+    """Writes the whole file or nothing: a temporary file beside `path` (its folder made),
+    renamed into place; readable by all, as a replay or a report is for sharing."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(handle, "w") as file:
+            file.write(text)
+        os.chmod(temporary, 0o644)  # mkstemp makes it private
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
 
 
 def atomic_torch_save(value: Any, path: Path) -> None:

@@ -62,7 +62,7 @@ def read_recipe_file(path: Path | None) -> dict[str, Any]:
 
 def apply_overrides(values: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
     """`values` with each `key.sub=value` override set (the value parsed as YAML)."""
-    result = _copy(values)
+    result = _plain(values)
     for item in overrides:
         key, equals, text = item.partition("=")
         if not equals or not key:
@@ -120,16 +120,8 @@ def recipe_text(values: dict[str, Any]) -> str:
     )
 
 
-def _copy(values: Any) -> Any:
-    if isinstance(values, dict):
-        return {key: _copy(value) for key, value in values.items()}
-    if isinstance(values, list | tuple):
-        return [_copy(value) for value in values]
-    return values
-
-
 def _plain(values: Any) -> Any:
-    """Tuples as lists, so that the YAML has no Python tags."""
+    """A copy, tuples as lists (so that the YAML has no Python tags)."""
     if isinstance(values, dict):
         return {key: _plain(value) for key, value in values.items()}
     if isinstance(values, list | tuple):

@@ -32,7 +32,7 @@ from drake_metaloco.blocks.controllers import (
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner, episode_metrics
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
-from drake_metaloco.programs.artifacts import interrupted
+from drake_metaloco.programs.artifacts import atomic_write_text, interrupted
 from drake_metaloco.scenario import (
     Scenario,
     ScenarioError,
@@ -143,7 +143,7 @@ def run(
             _write_condition_series(Path(condition_series_path), log.extras)
             metrics["condition_estimates_csv"] = str(condition_series_path)
     if replay_path is not None:
-        _write_atomically(Path(replay_path), meshcat.StaticHtml())
+        atomic_write_text(Path(replay_path), meshcat.StaticHtml())
         metrics["replay"] = str(replay_path)
     return metrics
 
@@ -171,21 +171,7 @@ def _write_condition_series(path: Path, extras: dict) -> None:
     ):
         values = ",".join(f"{value:.6g}" for value in likelihoods)
         lines.append(f"{time_s:.3f},{values},{names[int(likelihoods.argmax())]}")
-    _write_atomically(path, "\n".join(lines) + "\n")
-
-
-def _write_atomically(path: Path, text: str) -> None:
-    """Writes the whole file or nothing: a failed run leaves no partial replay."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(handle, "w") as file:
-            file.write(text)
-        os.chmod(temporary, 0o644)  # mkstemp makes it private; a replay is for sharing
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def _summary(metrics: dict) -> str:
@@ -292,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
         return interrupted("no replay or metrics written")
     print(_summary(metrics))
     if args.metrics_json is not None:
-        _write_atomically(args.metrics_json, json.dumps(_json_safe(metrics), indent=2) + "\n")
+        atomic_write_text(args.metrics_json, json.dumps(_json_safe(metrics), indent=2) + "\n")
     if metrics["diverged"]:
         print(
             f"error: the simulation diverged at {metrics['diverged_at_s']:.2f} s; the metrics "

@@ -51,7 +51,8 @@ def evaluate(
     ray_address: str | None = None,
     rerun_rows: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """Runs the study's missing episodes and writes its report; returns its summary.
+    """Runs the study's missing episodes and writes its report; returns its summary, with
+    the folder it wrote as "out".
 
     `duration_s` shortens every episode (for quick checks; the paper's are 10 or 20 s).
     `executor` and `ray_address`: see `run_tasks`. `rerun_rows` (row labels, e.g.
@@ -126,7 +127,7 @@ def evaluate(
     )
     (out / "report.md").write_text(report)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
-    return summary
+    return summary | {"out": str(out)}
 
 
 OPTIONS_FILE = "study.json"
@@ -265,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.study:
         parser.error("--study is required (or --list)")
     try:
-        evaluate(
+        summary = evaluate(
             args.study,
             episodes=args.episodes,
             seed=args.seed,
@@ -281,13 +282,5 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return interrupted("the episodes done are in episodes.csv; the same command runs the rest")
-    study = STUDIES[args.study]
-    out = args.out or default_output(
-        args.study,
-        study.default_episodes if args.episodes is None else args.episodes,
-        args.seed,
-        args.duration,
-        study.default_episodes,
-    )
-    print((out / "report.md").read_text())
+    print((Path(summary["out"]) / "report.md").read_text())
     return 0

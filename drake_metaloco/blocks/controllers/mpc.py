@@ -91,26 +91,26 @@ class MpcController(JointTargetController):
             raise ValueError("a model with a condition latent needs adaptive=True")
         self._model = model.to(device).eval()
         self._planner = self._make_planner(config.nominal_joint_positions)
-        # One planner per distinct box centre (they share the model), by condition index.
-        self._condition_planners = []
-        if condition_centers is not None:
-            if not adaptive:
-                raise ValueError("condition_centers needs adaptive=True")
-            by_center = {config.nominal_joint_positions: self._planner}
-            for center in condition_centers:
-                center = config.nominal_joint_positions if center is None else tuple(center)
-                if center not in by_center:
-                    by_center[center] = self._make_planner(center)
-                self._condition_planners.append(by_center[center])
-        self._stance_planner = None
+        # One planner per distinct box centre (they share the model), by condition index:
+        # the adapter's condition, or for an expert told of a loss 0 before it and 1 after.
+        self._amputated_port = None
+        if condition_centers is not None and not adaptive:
+            raise ValueError("condition_centers needs adaptive=True")
         if config.stance_after_loss is not None:
             if adaptive:
                 raise ValueError(
                     "stance_after_loss is for an expert; a meta-controller's "
                     "condition centres come from its conditions"
                 )
-            self._stance_planner = self._make_planner(config.stance_after_loss)
+            condition_centers = [None, config.stance_after_loss]
             self._amputated_port = self.DeclareVectorInputPort("amputated", 1)
+        self._condition_planners = []
+        by_center = {config.nominal_joint_positions: self._planner}
+        for center in condition_centers or []:
+            center = config.nominal_joint_positions if center is None else tuple(center)
+            if center not in by_center:
+                by_center[center] = self._make_planner(center)
+            self._condition_planners.append(by_center[center])
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make(None))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
 
@@ -124,8 +124,8 @@ class MpcController(JointTargetController):
         )
 
     def condition_action_limits(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(lower, upper) of the box the MPC plans in for each meta-training condition
-        (empty unless it was built with `condition_centers`)."""
+        """(lower, upper) of the box the MPC plans in for each meta-training condition, or
+        before and after the loss for an expert told of one (else empty)."""
         return [
             (planner.sampler.lower.cpu().numpy(), planner.sampler.upper.cpu().numpy())
             for planner in self._condition_planners
@@ -151,14 +151,16 @@ class MpcController(JointTargetController):
         command = float(self._command_port.Eval(context)[0])
         planner = self._planner
         latent = None
+        condition = None
         if self._adaptive:
             adapted = self._adapted_model_port.Eval(context)
             load_parameters_into(self._model, adapted.parameters, adapted.delta_normalization)
             latent = adapted.latent.to(self._device)
-            if self._condition_planners:
-                planner = self._condition_planners[adapted.condition_index]
-        if self._stance_planner is not None and self._amputated_port.Eval(context)[0] > 0.5:
-            planner = self._stance_planner
+            condition = adapted.condition_index
+        elif self._amputated_port is not None:
+            condition = int(self._amputated_port.Eval(context)[0] > 0.5)
+        if self._condition_planners and condition is not None:
+            planner = self._condition_planners[condition]
         planner.generator.manual_seed(self.seed(context) * 1_000_003 + self.step_index(context))
         planner.warm_start = context.get_abstract_state(self._warm_start_index).get_value()
         action = planner.plan(
