@@ -116,6 +116,13 @@ class TransitionDataset:
         )
         self._cache.clear()
 
+    def keep_first_episodes(self, count: int) -> None:
+        """Drop every episode after the first ``count`` (a checkpoint's committed ones)."""
+        if not 0 <= count <= self.num_episodes:
+            raise ValueError(f"cannot keep {count} of {self.num_episodes} episodes")
+        del self._episodes[count:]
+        self._cache.clear()
+
     def episode(self, episode_index: int) -> TransitionArrays:
         """The transitions of one episode."""
         return self._episodes[episode_index]

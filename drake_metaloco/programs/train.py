@@ -206,7 +206,14 @@ class Trainer:
     # Checkpoints -------------------------------------------------------------------
 
     def save_checkpoint(self) -> None:
-        """Everything needed to continue exactly: written to temporary files, then renamed."""
+        """Everything needed to continue exactly: written to temporary files, then renamed.
+
+        The commit is the checkpoint's rename: it names how many of the dataset's episodes
+        are committed, so a run killed after the dataset's rename and before the
+        checkpoint's resumes from the checkpoint, the dataset cut back to it (episodes
+        are only ever appended). The log, model and expert.json are derived from the
+        checkpoint and rewritten at the next one.
+        """
         self.dataset.save(self.out / (DATASET_FILE + ".tmp.npz"))
         os.replace(self.out / (DATASET_FILE + ".tmp.npz"), self.out / DATASET_FILE)
         checkpoint = {
@@ -256,8 +263,12 @@ class Trainer:
             raise TrainingError(
                 f"checkpoint in {self.out} does not fit this model: {error}"
             ) from None
-        if self.dataset.num_episodes != checkpoint["dataset_episodes"]:
+        committed = int(checkpoint["dataset_episodes"])
+        if self.dataset.num_episodes < committed:
             raise TrainingError(f"{self.out / DATASET_FILE} does not match {path}")
+        # More: killed between the dataset's rename and the checkpoint's; that episode
+        # is run again.
+        self.dataset.keep_first_episodes(committed)
         self.rows = list(checkpoint["rows"])
         self.elapsed_s = float(checkpoint["elapsed_s"])
         self.git_commits = [*checkpoint.get("git_commits", []), git_commit()]

@@ -236,3 +236,64 @@ def test_ctrl_c_keeps_the_last_checkpoint_and_the_same_command_continues(tmp_pat
     assert main(["--recipe", str(recipe), "--set", extended, "--out", str(out)]) == 0
     rows = (out / "training_log.csv").read_text().splitlines()
     assert rows[: len(logged)] == logged and len(rows) == len(logged) + 1
+
+
+KILL_AT_RENAME = """
+import os, signal, sys
+from drake_metaloco.programs.train import main
+renames, kill_at = [0], int(sys.argv[1])
+rename = os.replace
+def replace(source, target):
+    renames[0] += 1
+    if renames[0] == kill_at:  # kill -9 with this file written and not yet renamed
+        os.kill(os.getpid(), signal.SIGKILL)
+    rename(source, target)
+os.replace = replace
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def test_a_kill_at_any_checkpoint_write_resumes_with_the_same_command(tmp_path):
+    from drake_metaloco.programs.train import main
+
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text(
+        "episodes: 1\nrandom_episodes: 1\nepisode_duration_s: 0.2\nepochs_per_episode: 1\n"
+        "mpc: {planner_options: {population: 8, iterations: 1, horizon: 2}}\n"
+    )
+    reference = tmp_path / "reference"
+    assert main(["--recipe", str(recipe), "--out", str(reference)]) == 0
+    # Renames: the recipe, then per checkpoint the dataset, the checkpoint (the commit),
+    # the log, the model, expert.json. Killed at each of the first checkpoint's and at
+    # the commit of the second.
+    for kill_at in (2, 3, 4, 5, 6, 8):
+        out = tmp_path / f"killed_at_{kill_at}"
+        command = ["--recipe", str(recipe), "--out", str(out)]
+        killed = subprocess.run(
+            [sys.executable, "-c", KILL_AT_RENAME, str(kill_at), *command],
+            capture_output=True,
+            text=True,
+        )
+        assert killed.returncode == -9, killed.stderr[-2000:]
+        assert main(command) == 0, kill_at
+        assert (out / "recipe.yaml").read_text() == (reference / "recipe.yaml").read_text()
+        assert _untimed_log(out) == _untimed_log(reference), kill_at
+        expert, expected = (
+            json.loads((directory / "expert.json").read_text())["training"]
+            for directory in (out, reference)
+        )
+        assert expert["transitions"] == expected["transitions"], kill_at
+        for name, weight in torch.load(out / "checkpoint.pt", weights_only=False)["model"].items():
+            assert torch.equal(
+                weight, torch.load(reference / "checkpoint.pt", weights_only=False)["model"][name]
+            ), (kill_at, name)
+
+
+def _untimed_log(directory) -> list[dict]:
+    import csv
+
+    with (directory / "training_log.csv").open() as file:
+        return [
+            {key: value for key, value in row.items() if "time" not in key and "_ms_" not in key}
+            for row in csv.DictReader(file)
+        ]
