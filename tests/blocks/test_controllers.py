@@ -41,3 +41,32 @@ def test_random_controller_stays_in_the_action_box(name):
 def test_unknown_controller_names_the_choices():
     with pytest.raises(ControllerError, match="valid controllers: stand, random"):
         make_controller("walk")
+
+
+def test_a_learned_controller_takes_planner_options_from_its_name():
+    from drake_metaloco.blocks.controllers import make_controller
+
+    expert = make_controller("expert:default?planner=icem&population=200&iterations=1&horizon=15")
+    assert expert.config.planner == "icem"
+    assert expert.config.planner_options == {"population": 200, "iterations": 1, "horizon": 15}
+    assert expert.model_evaluations_per_step == 15 * (200 + 6 + 1)  # + kept elites + mean
+    meta = make_controller("meta:four_conditions?horizon=20&inner_steps=0&temperature=0.5")
+    assert meta.mpc.config.planner_options["horizon"] == 20  # the shipped planner's, H changed
+    assert (meta.adapter.config.inner_steps, meta.adapter.config.temperature) == (0, 0.5)
+
+
+@pytest.mark.parametrize(
+    ("spec", "named"),
+    [
+        ("expert:default?popsize=3", "popsize=3"),
+        ("expert:default?planner=mpc", "random_shooting"),
+        ("expert:default?num_sequences=100", "num_sequences"),  # not an option of CEM
+        ("expert:default?population=many", "population"),
+        ("meta:four_conditions?no_such=1", "inner_steps"),
+    ],
+)
+def test_a_bad_planner_option_names_the_valid_ones(spec, named):
+    from drake_metaloco.blocks.controllers import ControllerError, make_controller
+
+    with pytest.raises(ControllerError, match=named):
+        make_controller(spec)

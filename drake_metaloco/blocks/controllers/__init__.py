@@ -36,7 +36,11 @@ class ControllerError(ValueError):
 
 def controller_choices() -> str:
     return ", ".join(
-        [*SIMPLE_CONTROLLERS, "expert:NAME|PATH", "meta:NAME|PATH[?ADAPTER_OPTION=VALUE&...]"]
+        [
+            *SIMPLE_CONTROLLERS,
+            "expert:NAME|PATH[?PLANNER_OPTION=VALUE&...]",
+            "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...]",
+        ]
     )
 
 
@@ -57,7 +61,9 @@ def make_controller(spec: str, *, device: str = "cpu") -> System:
     raise ControllerError(f"unknown controller {spec!r}; valid controllers: {controller_choices()}")
 
 
-def _make_expert(name_or_path: str, *, device: str) -> System:
+def _make_expert(spec: str, *, device: str) -> System:
+    """`NAME|PATH`, optionally `?option=value&...` over its planner: `planner` and the
+    planner's options, e.g. `expert:default?planner=icem&population=200&horizon=20`."""
     from drake_metaloco.blocks.controllers.mpc import (
         EXPERT_MODEL_FILE,
         MpcController,
@@ -66,8 +72,17 @@ def _make_expert(name_or_path: str, *, device: str) -> System:
         shipped_experts,
     )
 
+    name_or_path, _, query = spec.partition("?")
+    planner_overrides, rest = _split_query(query, PLANNER_KEYS)
+    if rest:
+        raise ControllerError(
+            f"bad expert option {rest[0]!r}; options are KEY=VALUE with KEY one of "
+            f"{', '.join(PLANNER_KEYS)}"
+        )
+
     def build(directory):
         model, config = load_expert(directory, device=device)
+        config = with_planner_overrides(config, planner_overrides)
         return MpcController(model, config, device=device)
 
     return _load_learned(
@@ -75,18 +90,118 @@ def _make_expert(name_or_path: str, *, device: str) -> System:
     )
 
 
+def _planner_option_defaults(planner_class) -> dict:
+    """The options a planner class takes (its and its bases' keyword arguments) and their
+    defaults."""
+    import inspect
+
+    defaults = {}
+    for klass in reversed(planner_class.__mro__):
+        if "__init__" in vars(klass):
+            defaults |= {
+                name: parameter.default
+                for name, parameter in inspect.signature(klass.__init__).parameters.items()
+                if parameter.default is not parameter.empty
+            }
+    for internal in ("device", "generator", "seed", "initial_std"):
+        defaults.pop(internal, None)
+    return defaults
+
+
+def _planner_option_names(planner_class) -> set[str]:
+    return set(_planner_option_defaults(planner_class))
+
+
+def _planner_keys() -> tuple[str, ...]:
+    from drake_metaloco.learning.planning import PLANNERS
+
+    names = {"planner"}
+    for planner_class in PLANNERS.values():
+        names |= _planner_option_names(planner_class)
+    return tuple(sorted(names))
+
+
+#: What `?KEY=VALUE` may set on a learned controller's planner.
+PLANNER_KEYS = _planner_keys()
+
+
+def _split_query(query: str, keys: tuple[str, ...]) -> tuple[dict, list[str]]:
+    """The `KEY=VALUE` items of `query` whose KEY is one of `keys` (values read as JSON,
+    else text), and the other items."""
+    import json
+
+    chosen, rest = {}, []
+    for item in filter(None, query.split("&")):
+        key, equals, text = item.partition("=")
+        if key not in keys or not equals:
+            rest.append(item)
+            continue
+        try:
+            chosen[key] = json.loads(text)
+        except ValueError:
+            chosen[key] = text
+    return chosen, rest
+
+
+def with_planner_overrides(config, overrides: dict):
+    """`config` (an MpcConfig) with `planner` and planner options replaced; a new planner
+    starts from its own default options (the training budget's)."""
+    import dataclasses
+
+    if not overrides:
+        return config
+    overrides = dict(overrides)
+    planner = overrides.pop("planner", config.planner)
+    if planner == config.planner:
+        options = dict(config.planner_options)
+    else:
+        from drake_metaloco.programs.train_recipe import PLANNER_BUDGETS
+
+        if planner not in PLANNER_BUDGETS:
+            raise ControllerError(
+                f"unknown planner {planner!r}; valid planners: {', '.join(PLANNER_BUDGETS)}"
+            )
+        options = dict(PLANNER_BUDGETS[planner])
+    from drake_metaloco.learning.planning import PLANNERS
+
+    defaults = _planner_option_defaults(PLANNERS[planner])
+    for key, value in overrides.items():
+        if key not in defaults:
+            raise ControllerError(
+                f"planner {planner!r} has no option {key!r}; its options: "
+                f"{', '.join(sorted(defaults))}"
+            )
+        expected = type(defaults[key])
+        if expected is float and type(value) is int:
+            overrides[key] = float(value)
+        elif type(value) is not expected:
+            raise ControllerError(
+                f"planner option {key} needs a {expected.__name__}, got {value!r}"
+            )
+    return dataclasses.replace(config, planner=planner, planner_options=options | overrides)
+
+
 def _make_meta(spec: str, *, device: str) -> System:
-    """`NAME|PATH`, optionally `?option=value&...` over the adapter's settings, e.g.
+    """`NAME|PATH`, optionally `?option=value&...` over the adapter's settings or the
+    planner's (as for an expert; a name both have is the adapter's), e.g.
     `meta:four_conditions?inner_steps=0&choose_condition=false` (adaptation off)."""
+    import dataclasses
+
     from drake_metaloco.blocks.controllers.meta_adapter import (
         META_MODEL_FILE,
         load_meta_controller,
         resolve_meta_model,
         shipped_meta_models,
     )
+    from drake_metaloco.learning.meta.adaptation import AdaptationConfig
 
     name_or_path, _, query = spec.partition("?")
-    overrides = _adapter_overrides(query)
+    adapter_keys = tuple(field.name for field in dataclasses.fields(AdaptationConfig))
+    adapter_items = [item for item in query.split("&") if item.partition("=")[0] in adapter_keys]
+    planner_overrides, rest = _split_query(
+        "&".join(item for item in query.split("&") if item not in adapter_items), PLANNER_KEYS
+    )
+    overrides = _adapter_overrides("&".join([*adapter_items, *rest]))
     return _load_learned(
         name_or_path,
         "meta-trained model",
@@ -94,7 +209,10 @@ def _make_meta(spec: str, *, device: str) -> System:
         resolve_meta_model,
         shipped_meta_models,
         lambda directory: load_meta_controller(
-            directory, device=device, adaptation_overrides=overrides
+            directory,
+            device=device,
+            adaptation_overrides=overrides,
+            planner_overrides=planner_overrides,
         ),
     )
 
@@ -112,7 +230,8 @@ def _adapter_overrides(query: str) -> dict:
         if key not in valid or not equals:
             raise ControllerError(
                 f"bad meta controller option {item!r}; options are KEY=VALUE with KEY one of "
-                f"{', '.join(valid)}"
+                f"{', '.join(valid)} (the adapter's) or {', '.join(PLANNER_KEYS)} (the "
+                "planner's)"
             )
         try:
             value = json.loads(text)
@@ -145,5 +264,5 @@ def _load_learned(name_or_path, what, marker_file, resolve, shipped, build) -> S
         ) from None
     try:
         return build(directory)
-    except ValueError as error:
+    except (ValueError, TypeError) as error:
         raise ControllerError(f"cannot load {what} {name_or_path!r}: {error}") from None

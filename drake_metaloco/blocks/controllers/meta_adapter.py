@@ -247,10 +247,17 @@ def shipped_meta_models() -> list[str]:
 
 
 def load_meta_controller(
-    directory: Path, *, device: str = "cpu", adaptation_overrides: dict | None = None
+    directory: Path,
+    *,
+    device: str = "cpu",
+    adaptation_overrides: dict | None = None,
+    planner_overrides: dict | None = None,
 ) -> MetaController:
     """The meta controller a directory holds; `adaptation_overrides` (AdaptationConfig
-    fields) replace the shipped adapter settings, e.g. {"inner_steps": 0}."""
+    fields) replace the shipped adapter settings, e.g. {"inner_steps": 0};
+    `planner_overrides` the planner and its options, e.g. {"horizon": 20}."""
+    from drake_metaloco.blocks.controllers import with_planner_overrides
+
     meta_model = MetaModel.load(directory / META_MODEL_FILE, device=device)
     mpc_config, adaptation = MpcConfig(), AdaptationConfig()
     centers = None
@@ -268,6 +275,7 @@ def load_meta_controller(
                 ]
         except (ValueError, KeyError, TypeError) as error:
             raise ValueError(f"{config_path}: {error}") from None
+    mpc_config = with_planner_overrides(mpc_config, planner_overrides or {})
     if adaptation_overrides:
         try:
             adaptation = dataclasses.replace(adaptation, **adaptation_overrides)
