@@ -1,29 +1,32 @@
-"""MPC step time in the diagram vs bare batched forward passes, and training wall time.
+"""The MPC step at equal model rows: our planners and mbrl-lib's, 1 and 2 torch threads,
+idle and beside one busy process.
 
-    python benchmarks/mpc_speed.py [--expert default] [--threads 2] [--repeats 3]
+    python benchmarks/mpc_speed.py [--expert default] [--rows 2000] [--repeats 3]
 
-For the shipped planner and for random shooting at (N_pop, H) = (1000, 10), (2000, 15),
-(10 000, 25): the MPC LeafSystem's median step time in a default-scenario episode, next
-to the median time of the same H batched forward passes of N rows through the bare MLP,
-and their ratio (planner overhead = ratio − 1). Then the shipped expert's training wall
-time per episode, from its training log.
-
-This machine's speed drifts from minute to minute, so each configuration is measured
-`--repeats` times, the MPC episode and the bare passes one right after the other; the
-table gives the medians over the repeats and the range of the ratio.
+Every row drives the shipped expert's forward model in the MPC LeafSystem of a
+default-scenario episode (`--steps` 50 Hz steps) and reports the median step time.
+The rows: the expert's shipped planner, then random shooting, CEM and iCEM at about
+`--rows` model rows per step (horizon `--horizon`), and mbrl-lib's `CEMOptimizer` and
+`ICEMOptimizer` at the same rows when mbrl-lib is installed (see
+benchmarks/mbrl_comparison.py). Each cell is measured `--repeats` times, the cells of a
+row back to back, and the median kept. "busy" runs one other process spinning on a core
+for the whole cell: the load the threading rule (README) is about. Then the meta
+controller's adapter + MPC, and the expert's training wall time.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
-import json
+import dataclasses
 import statistics
-import time
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
 
 import torch
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.mpc import MpcController, load_expert, resolve_expert
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
@@ -31,124 +34,151 @@ from drake_metaloco.learning.planning.mpc_config import MpcConfig
 from drake_metaloco.scenario import load_scenario
 
 
-def bare_forward_ms(model, rows: int, horizon: int, repeats: int = 15) -> float:
-    """Median time of `horizon` chained forward passes of `rows` rows."""
-    states = torch.randn(rows, 34)
-    actions = torch.as_tensor(robot.nominal_joint_positions(), dtype=torch.float32).expand(rows, 12)
-    times = []
-    with torch.inference_mode():
-        for _ in range(repeats):
-            start = time.perf_counter()
-            current = states
-            for _ in range(horizon):
-                current = model(current, actions)
-            times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times)
+@contextlib.contextmanager
+def busy_process(busy: bool) -> Iterator[None]:
+    """One other process spinning on a core while the block runs (if `busy`)."""
+    if not busy:
+        yield
+        return
+    spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        yield
+    finally:
+        spinner.kill()
+        spinner.wait()
 
 
-def mpc_step_ms(model, config: MpcConfig, steps: int) -> float:
-    controller = MpcController(model, config)
-    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller))
-    log = runner.run(duration_s=steps * 0.02, seed=0, stop_on_fall=False)
-    return log.extras["mpc_step_ms_median"]
+def step_ms(make_controller: Callable[[], MpcController], steps: int, scenario: str) -> float:
+    controller = make_controller()
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario(scenario), controller))
+    runner.run(duration_s=steps * 0.02, seed=0, stop_on_fall=False)
+    times = controller.step_times_ms(
+        controller.GetMyContextFromRoot(runner.simulator.get_context())
+    )
+    return statistics.median(times[1:])  # the first step builds the warm start
 
 
-def meta_adapter_row(meta: str, steps: int = 60, planner_options: dict | None = None) -> None:
-    """The meta-adapter's step time and adapter + MPC together, per 50 Hz step; with
-    `planner_options`, the shipped planner with these options changed."""
+def _with(shipped: MpcConfig, planner: str, options: dict) -> MpcConfig:
+    return dataclasses.replace(shipped, planner=planner, planner_options=options)
+
+
+def configurations(model, shipped: MpcConfig, rows: int, horizon: int) -> list:
+    iterations = 2
+    per_iteration = max(2, rows // (horizon * iterations))
+    rows_list = [
+        (f"shipped: {shipped.planner} {shipped.planner_options}", shipped),
+        (
+            "random shooting",
+            _with(
+                shipped, "random_shooting", {"num_sequences": rows // horizon, "horizon": horizon}
+            ),
+        ),
+        (
+            "CEM",
+            _with(
+                shipped,
+                "cem",
+                {"population": per_iteration, "iterations": iterations, "horizon": horizon},
+            ),
+        ),
+        (
+            "iCEM",
+            _with(
+                shipped,
+                "icem",
+                {"population": per_iteration, "iterations": iterations, "horizon": horizon},
+            ),
+        ),
+    ]
+    made = [
+        (label, lambda config=config: MpcController(model, config)) for label, config in rows_list
+    ]
+    try:
+        import mbrl.planning  # noqa: F401
+        from mbrl_comparison import MbrlMpcController
+    except ImportError:
+        print("mbrl-lib not installed: no mbrl-lib rows (see benchmarks/mbrl_comparison.py)")
+        return made
+    for label, name in (("mbrl-lib CEMOptimizer", "cem"), ("mbrl-lib ICEMOptimizer", "icem")):
+        config = _with(
+            shipped,
+            name,
+            {"population": per_iteration, "iterations": iterations, "horizon": horizon},
+        )
+        made.append(
+            (
+                label,
+                lambda config=config, name=name: MbrlMpcController(
+                    model, config, name, per_iteration
+                ),
+            )
+        )
+    return made
+
+
+def meta_row(meta: str, steps: int, busy: bool) -> None:
     from drake_metaloco.blocks.controllers import make_controller
-    from drake_metaloco.blocks.controllers.meta_adapter import MetaController
 
     try:
         controller = make_controller(f"meta:{meta}")
     except ValueError:
-        print(f"no meta-trained model {meta!r}: skipping the adapter row")
+        print(f"no meta-trained model {meta!r}: no adapter row")
         return
-    if planner_options:
-        config = controller.mpc.config
-        options = dict(config.planner_options) | planner_options
-        controller = MetaController(
-            controller.adapter.meta_model,
-            MpcConfig(**(config.to_dict() | {"planner_options": options})),
-            controller.adapter.config,
-        )
-    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("sequence"), controller))
-    runner.run(duration_s=steps * 0.02, seed=0, stop_on_fall=False)
+    with busy_process(busy):
+        runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("sequence"), controller))
+        runner.run(duration_s=steps * 0.02, seed=0, stop_on_fall=False)
     root = runner.simulator.get_context()
-    adapter_log = controller.adapter.Diagnostics(controller.adapter.GetMyContextFromRoot(root))
     mpc_times = controller.mpc.step_times_ms(controller.mpc.GetMyContextFromRoot(root))
-    adapter_times = [
-        entry[2]
-        for entry in controller.adapter.step_log(controller.adapter.GetMyContextFromRoot(root))
-    ]
-    together = [a + m for a, m in zip(adapter_times, mpc_times, strict=True)]
+    adapter_log = controller.adapter.step_log(controller.adapter.GetMyContextFromRoot(root))
+    adapter_times = [entry[2] for entry in adapter_log]
+    together = [a + m for a, m in zip(adapter_times, mpc_times, strict=True)][1:]
+    config = controller.mpc.config
     print(
-        f"meta-adapter ({meta}, {controller.mpc.config.planner} "
-        f"{controller.mpc.config.planner_options}, K = {controller.adapter.window}, "
-        f"{controller.adapter.inner_steps} inner steps): adapter median "
-        f"{adapter_log['adapter_step_ms_median']:.1f} ms, MPC median "
-        f"{statistics.median(mpc_times):.1f} ms, adapter + MPC median "
-        f"{statistics.median(together):.1f} ms per 50 Hz step"
+        f"meta controller ({meta}: {config.planner} {config.planner_options}, K = "
+        f"{controller.adapter.window}, {controller.adapter.inner_steps} inner steps; "
+        f"{torch.get_num_threads()} thread, {'busy' if busy else 'idle'}): adapter "
+        f"{statistics.median(adapter_times[1:]):.1f} ms, MPC {statistics.median(mpc_times[1:]):.1f}"
+        f" ms, adapter + MPC {statistics.median(together):.1f} ms per 50 Hz step"
     )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--expert", default="default")
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--repeats", type=int, default=3, help="measurements per row")
+    parser.add_argument("--rows", type=int, default=2000, help="model rows per step")
+    parser.add_argument("--horizon", type=int, default=10)
+    parser.add_argument("--repeats", type=int, default=3, help="measurements per cell")
+    parser.add_argument("--steps", type=int, default=60, help="50 Hz steps per measurement")
     parser.add_argument("--meta", default="four_conditions", help="meta-trained model")
-    parser.add_argument(
-        "--meta-planner",
-        type=json.loads,
-        help="also time the meta controller with these planner options, as JSON, e.g. "
-        "'{\"iterations\": 3}'",
-    )
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
     directory = resolve_expert(args.expert)
     model, shipped = load_expert(directory)
-    rows_budget = shipped.planner_options
-    print(f"expert {directory}, torch {torch.__version__}, {args.threads} thread(s)")
-    configurations = [(f"shipped: {shipped.planner} {rows_budget}", shipped, 60)]
-    for population, horizon, steps in [(1000, 10, 60), (2000, 15, 30), (10_000, 25, 8)]:
-        config = MpcConfig(
-            **(
-                shipped.to_dict()
-                | {
-                    "planner": "random_shooting",
-                    "planner_options": {"num_sequences": population, "horizon": horizon},
-                }
-            )
-        )
-        configurations.append((f"random shooting {population} x {horizon}", config, steps))
     print(
-        f"{'configuration':58s} {'rows/step':>10s} {'MPC step':>10s} {'bare MLP':>10s} "
-        f"{'ratio':>6s}  ratio range"
+        f"expert {directory.name}, torch {torch.__version__}, median step of {args.steps} "
+        f"steps, {args.repeats} repeats"
     )
-    for label, config, steps in configurations:
-        controller = MpcController(model, config)
-        evaluations = controller.model_evaluations_per_step
-        if config.planner == "cem":
-            rows = config.planner_options["population"]
-            passes = config.planner_options["horizon"] * config.planner_options["iterations"]
-        else:
-            rows = config.planner_options["num_sequences"]
-            passes = config.planner_options["horizon"]
-        steps_ms, bare_ms = [], []
-        for _ in range(max(1, args.repeats)):
-            steps_ms.append(mpc_step_ms(model, config, steps))
-            bare_ms.append(bare_forward_ms(model, rows, passes))
-        ratios = [step / bare for step, bare in zip(steps_ms, bare_ms, strict=True)]
+    cells = [(threads, busy) for threads in (1, 2) for busy in (False, True)]
+    header = " ".join(f"{t} thr {'busy' if b else 'idle'}".rjust(11) for t, b in cells)
+    print(f"{'planner':58s} {'rows/step':>9s} {header}")
+    for label, make in configurations(model, shipped, args.rows, args.horizon):
+        probe = make()
+        rows = probe.model_evaluations_per_step
+        medians = []
+        for threads, busy in cells:
+            torch.set_num_threads(threads)
+            with busy_process(busy):
+                times = [step_ms(make, args.steps, "default") for _ in range(args.repeats)]
+            medians.append(statistics.median(times))
+        if not rows:  # mbrl-lib's rows are counted as it plans
+            rows = make_probe_rows(make)
+        cells_text = " ".join(f"{m:9.1f}ms" for m in medians)
         print(
-            f"{label:58s} {evaluations:10d} {statistics.median(steps_ms):8.1f}ms "
-            f"{statistics.median(bare_ms):8.1f}ms {statistics.median(ratios):6.2f}  "
-            f"{min(ratios):.2f}–{max(ratios):.2f}"
+            f"{label:58s} {rows:9d} {cells_text}   busy/idle 1 thr {medians[1] / medians[0]:.2f}×,"
+            f" 2 thr {medians[3] / medians[2]:.2f}×"
         )
-
-    meta_adapter_row(args.meta)
-    if args.meta_planner:
-        meta_adapter_row(args.meta, planner_options=args.meta_planner)
+    torch.set_num_threads(1)
+    for busy in (False, True):
+        meta_row(args.meta, args.steps, busy)
 
     log_path = directory / "training_log.csv"
     if log_path.is_file():
@@ -159,9 +189,15 @@ def main() -> None:
         total = float(rows[-1]["total_wall_time_s"])
         print(
             f"training: {len(rows)} episodes ({len(mpc)} MPC), {total / 60:.1f} min in all; "
-            f"MPC episode median {statistics.median(per_episode):.1f} s, "
-            f"last 10 mean {statistics.mean(per_episode[-10:]):.1f} s"
+            f"MPC episode median {statistics.median(per_episode):.1f} s"
         )
+
+
+def make_probe_rows(make: Callable[[], MpcController]) -> int:
+    controller = make()
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller))
+    runner.run(duration_s=0.1, seed=0, stop_on_fall=False)
+    return controller.model_evaluations_per_step
 
 
 if __name__ == "__main__":

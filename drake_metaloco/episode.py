@@ -11,6 +11,8 @@ import dataclasses
 import time
 
 import numpy as np
+from pydrake.geometry import Meshcat, MeshcatAnimation
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
 from drake_metaloco import robot
@@ -165,6 +167,13 @@ class EpisodeRunner:
         extras = diagnostics(controller_context) if diagnostics is not None else {}
         if record and systems.visualizer is not None:
             systems.visualizer.StopRecording()
+            if systems.meshcat is not None:
+                follow_with_camera(
+                    systems.meshcat,
+                    systems.visualizer.get_mutable_recording(),
+                    np.asarray(times),
+                    np.asarray(positions),
+                )
             systems.visualizer.PublishRecording()
         return EpisodeLog(
             times_s=np.asarray(times),
@@ -177,6 +186,41 @@ class EpisodeRunner:
             extras=extras,
             diverged_at_s=diverged_at_s,
         )
+
+
+#: Where the replay's camera sits relative to the base it follows (m, world axes: behind
+#: and to the right of the robot, above it), about 0.75 m away: the 0.2 m body then spans
+#: a fair part of the view and a missing lower leg is plain to see.
+CAMERA_OFFSET_M = (-0.35, -0.6, 0.3)
+#: The height the camera looks at: about the walking base's, so the robot is mid-view.
+CAMERA_TARGET_HEIGHT_M = 0.12
+#: Seconds the followed base position is averaged over, so the view glides instead of
+#: shaking with every step.
+CAMERA_SMOOTHING_S = 0.5
+#: What moves under the camera: the Drake scene and Meshcat's grid.
+TRACKED_PATHS = ("/drake", "/Grid")
+
+
+def follow_with_camera(
+    meshcat: Meshcat, animation: MeshcatAnimation, times_s: np.ndarray, base_xyz: np.ndarray
+) -> None:
+    """A tracking shot: the recording keeps the base's smoothed x, y at the origin by
+    moving the scene (and its grid) under a fixed camera, which looks at the origin.
+
+    Moving the camera itself cannot work in a saved replay: Meshcat's orbit controls
+    aim at a fixed world point, so a moving camera loses the robot. The ground and grid
+    slide by as the robot walks; the viewer can still orbit and zoom around it.
+    """
+    if len(times_s) == 0:
+        return
+    meshcat.SetCameraPose(CAMERA_OFFSET_M, (0.0, 0.0, CAMERA_TARGET_HEIGHT_M))
+    width = max(1, int(round(CAMERA_SMOOTHING_S / CONTROL_PERIOD_S)))
+    padded = np.pad(base_xyz[:, :2], ((width // 2, width - 1 - width // 2), (0, 0)), mode="edge")
+    kernel = np.ones(width) / width
+    smoothed = np.column_stack([np.convolve(padded[:, i], kernel, mode="valid") for i in (0, 1)])
+    for time_s, (x, y) in zip(times_s, smoothed, strict=True):
+        for path in TRACKED_PATHS:
+            animation.SetTransform(animation.frame(time_s), path, RigidTransform([-x, -y, 0.0]))
 
 
 def episode_metrics(log: EpisodeLog) -> dict:

@@ -85,14 +85,16 @@ def test_a_saved_replay_draws_the_robot_and_plays_in_chromium(tmp_path):
 
     robot_early, robot_late = _robot_pixels(early), _robot_pixels(late)
     assert robot_early.sum() > 50 and robot_late.sum() > 50, "the robot is not drawn"
-    # Between the two moments the legs moved: pixels changed, and only near the robot.
+    # The camera follows the robot: it fills a fair part of the view, near the middle,
+    # after 2.5 s of walking as at the start.
+    height, width = robot_early.shape
+    for robot in (robot_early, robot_late):
+        rows, columns = np.nonzero(robot)
+        assert columns.max() - columns.min() > 0.2 * width, "the robot is too small on screen"
+        assert abs((columns.max() + columns.min()) / 2 - width / 2) < 0.25 * width
+        assert abs((rows.max() + rows.min()) / 2 - height / 2) < 0.25 * height
+    # Between the two moments the legs moved: the robot's own pixels changed (the ground
+    # slides by too, under the following camera).
     changed = np.abs(early - late).sum(axis=-1) > 30
     assert changed.sum() > 100, "the replay does not play"
-    rows, columns = np.nonzero(robot_early | robot_late)
-    margin = 40
-    near_robot = np.zeros_like(changed)
-    near_robot[
-        max(rows.min() - margin, 0) : rows.max() + margin,
-        max(columns.min() - margin, 0) : columns.max() + margin,
-    ] = True
-    assert changed[near_robot].sum() > 0.9 * changed.sum()
+    assert (robot_early ^ robot_late).sum() > 100, "the robot does not move"

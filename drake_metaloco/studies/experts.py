@@ -11,7 +11,7 @@ from drake_metaloco.studies.paper import (
     PAPER_SAMPLING_ABLATION,
     PAPER_SAMPLING_ABLATION_P,
 )
-from drake_metaloco.studies.plots import bar_plot
+from drake_metaloco.studies.plots import bar_plot, grouped_bar_plot
 from drake_metaloco.studies.registry import (
     DEFAULT_EXPERT,
     Study,
@@ -137,6 +137,63 @@ def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[st
     )
 
 
+#: iCEM at about equal time per step (one iteration; populations chosen so that the MPC
+#: step takes about the same on one idle thread: benchmarks/horizon_speed in the README).
+HORIZON_SWEEP = ((10, 180), (15, 100), (20, 60), (25, 40))
+HORIZON_SWEEP_SCENARIOS = ("default", "push")
+
+
+def horizon_sweep_rows() -> tuple[tuple[str, str], ...]:
+    return tuple(
+        (
+            f"iCEM {population} x 1 x H {horizon}",
+            f"{DEFAULT_EXPERT}?planner=icem&population={population}&iterations=1&horizon={horizon}",
+        )
+        for horizon, population in HORIZON_SWEEP
+    )
+
+
+def _horizon_sweep_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        task
+        for scenario in HORIZON_SWEEP_SCENARIOS
+        for task in one_scenario_tasks(horizon_sweep_rows(), scenario, episodes, seed)
+    ]
+
+
+def _horizon_sweep_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    lines = table_head(
+        "planner (population x iterations x horizon)",
+        "rows per step",
+        "MPC step median",
+        *(f"{scenario}: success, distance" for scenario in HORIZON_SWEEP_SCENARIOS),
+    )
+    summary: dict[str, Any] = {}
+    groups = group_rows(rows)
+    for label, _ in horizon_sweep_rows():
+        cells = {s: groups.get((label, s), []) for s in HORIZON_SWEEP_SCENARIOS}
+        everything = [row for cell in cells.values() for row in cell]
+        if not everything:
+            continue
+        summary[label] = {s: cell_summary(cell) for s, cell in cells.items() if cell}
+        step = cell_summary(everything).get("mpc_step_ms_median", math.nan)
+        evaluations = int(everything[0].get("mpc_model_evaluations_per_step") or 0)
+        summary[label] |= {"mpc_step_ms_median": step, "model_rows_per_step": evaluations}
+        texts = [
+            format_cell(summary[label][s]) if s in summary[label] else "–"
+            for s in HORIZON_SWEEP_SCENARIOS
+        ]
+        lines.append(f"| {label} | {evaluations} | {step:.1f} ms | " + " | ".join(texts) + " |")
+    grouped_bar_plot(
+        summary,
+        [label for label, _ in horizon_sweep_rows()],
+        HORIZON_SWEEP_SCENARIOS,
+        out / "distance_per_horizon.png",
+        "iCEM at about equal time per step: horizon vs population",
+    )
+    return "\n".join(lines), summary
+
+
 register(
     Study(
         "expert",
@@ -153,6 +210,14 @@ register(
         20,
         _ablation_tasks,
         _ablation_report,
+    ),
+    Study(
+        "horizon_sweep",
+        "the default expert's model with iCEM at horizons 10, 15, 20 and 25 and about "
+        "equal time per step, walking and pushed",
+        10,
+        _horizon_sweep_tasks,
+        _horizon_sweep_report,
     ),
     Study(
         "planners",

@@ -29,6 +29,7 @@ LISTED = (
     "sampling_ablation",
     "velocity_tracking",
     "planners",
+    "horizon_sweep",
     "table1",
     "sequence",
     "decreasing_friction",
