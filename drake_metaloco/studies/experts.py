@@ -56,7 +56,15 @@ def _expert_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str
     return "\n".join(lines), summary
 
 
-ABLATION_ROWS = (("constrained", DEFAULT_EXPERT), ("unconstrained", "expert:default_unconstrained"))
+#: The default expert with the planner it was trained with (CEM, 10 000 rows per step), as
+#: its unconstrained twin plans: the ablation compares the sampling at equal budgets.
+DEFAULT_EXPERT_TRAINED_PLANNER = (
+    f"{DEFAULT_EXPERT}?planner=cem&population=250&iterations=4&horizon=10"
+)
+ABLATION_ROWS = (
+    ("constrained", DEFAULT_EXPERT_TRAINED_PLANNER),
+    ("unconstrained", "expert:default_unconstrained"),
+)
 
 
 def _ablation_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
@@ -110,8 +118,9 @@ def _with_bar_plot(lines, summary, path: Path, title: str, rows) -> tuple[str, d
 
 
 PLANNER_EXPERTS = (
-    ("CEM (shipped)", DEFAULT_EXPERT),
+    ("CEM 250 x 4 x H 10 (trained with)", DEFAULT_EXPERT_TRAINED_PLANNER),
     ("random shooting", "expert:default_random_shooting"),
+    ("iCEM 100 x 1 x H 10 (shipped)", DEFAULT_EXPERT),
 )
 
 
@@ -120,14 +129,13 @@ def _planner_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
 
 
 def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
-    lines = table_head(
-        "planner (10 000 model rows per step)", "success, distance", "MPC step median"
-    )
+    lines = table_head("planner", "model rows per step", "success, distance", "MPC step median")
     summary = {}
     for label, cell in one_scenario_cells(rows, PLANNER_EXPERTS, "default"):
         summary[label] = cell_summary(cell)
         step = summary[label].get("mpc_step_ms_median", math.nan)
-        lines.append(f"| {label} | {format_cell(summary[label])} | {step:.1f} ms |")
+        evaluations = int(cell[0].get("mpc_model_evaluations_per_step") or 0)
+        lines.append(f"| {label} | {evaluations} | {format_cell(summary[label])} | {step:.1f} ms |")
     return _with_bar_plot(
         lines,
         summary,
@@ -221,7 +229,8 @@ register(
     ),
     Study(
         "planners",
-        "CEM vs random shooting experts at equal model evaluations per step",
+        "CEM vs random shooting experts at equal model evaluations per step (10 000 rows), "
+        "and the iCEM the default expert now plans with",
         10,
         _planner_tasks,
         _planner_report,
