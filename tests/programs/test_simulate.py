@@ -204,6 +204,15 @@ def test_simulate_applies_the_threading_rule(threads, tmp_path):
         torch.set_num_threads(1)
 
 
+def default_ctrl_c() -> None:
+    """In the child: Ctrl-C's default action back, in case the tests run in the background
+    of a non-interactive shell, which starts them with SIGINT ignored (Python then never
+    raises KeyboardInterrupt)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt_when(process: subprocess.Popen, ready, timeout_s: float = 90.0) -> None:
     """Sends Ctrl-C (SIGINT) once `ready()` holds."""
     import signal
@@ -221,7 +230,9 @@ def test_ctrl_c_exits_130_in_one_line_and_leaves_no_output(tmp_path):
     replay, metrics = tmp_path / "replay.html", tmp_path / "metrics.json"
     command = [sys.executable, "-m", "drake_metaloco.simulate", "--controller", "stand"]
     command += ["--duration", "600", "--output", str(replay), "--metrics-json", str(metrics)]
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        command, stderr=subprocess.PIPE, text=True, preexec_fn=default_ctrl_c
+    )
     started = time.monotonic()
     _interrupt_when(process, lambda: time.monotonic() - started > 8.0)
     _, stderr = process.communicate(timeout=60)

@@ -216,7 +216,12 @@ def test_ctrl_c_keeps_the_last_checkpoint_and_the_same_command_continues(tmp_pat
     )
     out = tmp_path / "run"
     command = [sys.executable, "-m", "drake_metaloco.train", "--recipe", str(recipe)]
-    process = subprocess.Popen([*command, "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(  # Ctrl-C's default back: see test_simulate.default_ctrl_c
+        [*command, "--out", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline and not (out / "checkpoint.pt").exists():
         time.sleep(0.2)
