@@ -9,7 +9,8 @@ The rows: the expert's shipped planner, then random shooting, CEM and iCEM at ab
 `--rows` model rows per step (horizon `--horizon`), and mbrl-lib's `CEMOptimizer` and
 `ICEMOptimizer` at the same rows when mbrl-lib is installed (see
 benchmarks/mbrl_comparison.py). Each cell is measured `--repeats` times, the cells of a
-row back to back, and the median kept. "busy" runs one other process spinning on a core
+row interleaved with the other rows' (so the machine's drift falls on all alike), and
+the median kept. "busy" runs one other process spinning on a core
 for the whole cell: the load the threading rule (README) is about. Then the meta
 controller's adapter + MPC, and the expert's training wall time.
 """
@@ -160,21 +161,23 @@ def main() -> None:
     cells = [(threads, busy) for threads in (1, 2) for busy in (False, True)]
     header = " ".join(f"{t} thr {'busy' if b else 'idle'}".rjust(11) for t, b in cells)
     print(f"{'planner':58s} {'rows/step':>9s} {header}")
-    for label, make in configurations(model, shipped, args.rows, args.horizon):
-        probe = make()
-        rows = probe.model_evaluations_per_step
-        medians = []
-        for threads, busy in cells:
-            torch.set_num_threads(threads)
-            with busy_process(busy):
-                times = [step_ms(make, args.steps, "default") for _ in range(args.repeats)]
-            medians.append(statistics.median(times))
-        if not rows:  # mbrl-lib's rows are counted as it plans
-            rows = make_probe_rows(make)
+    rows_made = configurations(model, shipped, args.rows, args.horizon)
+    # Interleaved: every repeat of a cell measures every row in turn, so this machine's
+    # drift from minute to minute falls on all rows alike.
+    times = {(label, cell): [] for label, _ in rows_made for cell in cells}
+    for threads, busy in cells:
+        torch.set_num_threads(threads)
+        with busy_process(busy):
+            for _ in range(args.repeats):
+                for label, make in rows_made:
+                    times[(label, (threads, busy))].append(step_ms(make, args.steps, "default"))
+    for label, make in rows_made:
+        medians = [statistics.median(times[(label, cell)]) for cell in cells]
+        rows = make().model_evaluations_per_step or make_probe_rows(make)
         cells_text = " ".join(f"{m:9.1f}ms" for m in medians)
         print(
-            f"{label:58s} {rows:9d} {cells_text}   busy/idle 1 thr {medians[1] / medians[0]:.2f}×,"
-            f" 2 thr {medians[3] / medians[2]:.2f}×"
+            f"{label:58s} {rows:9d} {cells_text}   busy/idle 1 thr "
+            f"{medians[1] / medians[0]:.2f}×, 2 thr {medians[3] / medians[2]:.2f}×"
         )
     torch.set_num_threads(1)
     for busy in (False, True):

@@ -72,6 +72,12 @@ class ICEMPlanner(WarmStartedPlanner):
     def _warm(self, history: Tensor) -> tuple[Tensor, Tensor | None]:
         """The mean to start from and the previous step's kept elites, both shifted by one
         step; the elites projected onto this step's constraints."""
+        mean, kept = self._shifted(history)
+        return mean, (self.shifted_elites_projected(kept, history) if kept is not None else None)
+
+    def _shifted(self, history: Tensor) -> tuple[Tensor, Tensor | None]:
+        """The previous step's mean and kept elites shifted by one step, not yet projected
+        (the elites are projected with the first iteration's samples, in one pass)."""
         previous = self._previous_mean
         if previous is None:
             return history[-1].expand(self.horizon, -1).clone(), None
@@ -82,8 +88,7 @@ class ICEMPlanner(WarmStartedPlanner):
                 f"{self.sampler.action_dim}), got {tuple(previous.shape)}"
             )
         shifted = torch.cat((previous[:, 1:], previous[:, -1:]), dim=1)
-        kept = shifted[1:]
-        return shifted[0], (self.shifted_elites_projected(kept, history) if len(kept) else None)
+        return shifted[0], (shifted[1:] if len(shifted) > 1 else None)
 
     def shifted_elites_projected(self, shifted: Tensor, history: Tensor) -> Tensor:
         """Sequences already shifted by one step, projected onto the constraints that hold
@@ -91,31 +96,43 @@ class ICEMPlanner(WarmStartedPlanner):
         return self.sampler.project(shifted.transpose(0, 1).contiguous().transpose(0, 1), history)
 
     def _colored_sequences(self, mean: Tensor, std: Tensor, count: int, history: Tensor) -> Tensor:
+        return self.sampler.project(self._colored_raw(mean, std, count).transpose(0, 1), history)
+
+    def _colored_raw(self, mean: Tensor, std: Tensor, count: int) -> Tensor:
+        """`count` raw sequences around `mean`, step-major (H, N, A) as the projection
+        reads them fastest."""
         noise = colored_noise(
             self.noise_exponent,
             (count, self.sampler.action_dim, self.horizon),
             generator=self.generator,
             device=self.device,
-        ).permute(2, 0, 1)  # (H, N, A), step-major as the projection reads it
-        raw = torch.addcmul(mean.unsqueeze(1), noise, std.unsqueeze(1)).transpose(0, 1)
-        return self.sampler.project(raw, history)
+        ).permute(2, 0, 1)
+        return torch.addcmul(mean.unsqueeze(1), noise, std.unsqueeze(1))
 
     def _plan(
         self, state: Tensor, history: Tensor, commanded_velocity: float, latent: Tensor | None
     ) -> Tensor:
-        mean, carried = self._warm(history)
+        mean, carried = self._shifted(history)
         std = self.initial_std
         best_return, best_action = -math.inf, mean[0]
         elites = None
         for iteration, count in enumerate(self.populations):
-            candidates = [self._colored_sequences(mean, std, count, history)]
+            # One projection per iteration (its cost is per call, not per row): the samples,
+            # at the first iteration the carried elites, at the last the mean.
+            raw = [self._colored_raw(mean, std, count)]
             if iteration == 0 and carried is not None:
-                candidates.append(carried)
-            elif elites is not None and self.num_kept:
-                candidates.append(elites[: self.num_kept])
-            if iteration == self.iterations - 1:
-                candidates.append(self.sampler.project(mean.unsqueeze(0), history))
-            sequences = torch.cat(candidates) if len(candidates) > 1 else candidates[0]
+                raw.append(carried.transpose(0, 1))
+            last = iteration == self.iterations - 1
+            if last:
+                raw.append(mean.unsqueeze(1))
+            projected = self.sampler.project(torch.cat(raw, dim=1).transpose(0, 1), history)
+            if iteration > 0 and elites is not None and self.num_kept:
+                # The previous iteration's elites (already feasible) before the mean.
+                sequences = torch.cat(
+                    (projected[:count], elites[: self.num_kept], projected[count:])
+                )
+            else:
+                sequences = projected
             returns = self._returns(state, sequences, commanded_velocity, latent)
             elite_returns, elite_rows = torch.topk(returns, self.num_elites, sorted=True)
             if float(elite_returns[0]) > best_return:
