@@ -6,7 +6,12 @@ Every controller is a System with input ports `observation` and
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from pydrake.systems.framework import System
+
+if TYPE_CHECKING:
+    from drake_metaloco.learning.planning.mpc_config import MpcConfig
 
 SIMPLE_CONTROLLERS = ("stand", "random", "random_unconstrained")
 LEARNED_PREFIXES = ("expert:", "meta:")
@@ -143,27 +148,20 @@ def _split_query(query: str, keys: tuple[str, ...]) -> tuple[dict, list[str]]:
     return chosen, rest
 
 
-def with_planner_overrides(config, overrides: dict):
-    """`config` (an MpcConfig) with `planner` and planner options replaced; a new planner
-    starts from its own default options (the training budget's)."""
+def with_planner_overrides(config: MpcConfig, overrides: dict) -> MpcConfig:
+    """`config` with `planner` and planner options replaced; another planner than the
+    configured one starts from its own defaults."""
     import dataclasses
+
+    from drake_metaloco.learning.planning import PLANNERS
 
     if not overrides:
         return config
     overrides = dict(overrides)
     planner = overrides.pop("planner", config.planner)
-    if planner == config.planner:
-        options = dict(config.planner_options)
-    else:
-        from drake_metaloco.programs.train_recipe import PLANNER_BUDGETS
-
-        if planner not in PLANNER_BUDGETS:
-            raise ControllerError(
-                f"unknown planner {planner!r}; valid planners: {', '.join(PLANNER_BUDGETS)}"
-            )
-        options = dict(PLANNER_BUDGETS[planner])
-    from drake_metaloco.learning.planning import PLANNERS
-
+    if planner not in PLANNERS:
+        raise ControllerError(f"unknown planner {planner!r}; valid planners: {', '.join(PLANNERS)}")
+    options = dict(config.planner_options) if planner == config.planner else {}
     defaults = _planner_option_defaults(PLANNERS[planner])
     for key, value in overrides.items():
         if key not in defaults:
