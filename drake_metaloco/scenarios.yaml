@@ -58,6 +58,11 @@ leg_loss_rear_left:
   amputations:
     - {leg: rear_left, random_start_s: [1.0, 7.0]}
 
+leg_loss_rear_left_at_start:
+  description: "The rear-left lower leg lost after the first two control steps (0.04 s): the meta controller's start, where its first steps are planned on four legs."
+  amputations:
+    - {leg: rear_left, start_s: 0.04}
+
 decreasing_friction:
   description: "Friction decreasing linearly from 0.8 to 0.1 over 10 s."
   friction: {times_s: [0.0, 10.0], values: [0.8, 0.1]}
