@@ -1,4 +1,4 @@
-# Tried (stop 13, not shipped): expert:leg_loss_front_right continued 80 MPC episodes on iCEM 100 x 1 x H 20.
+# Tried (2026-12-16, not shipped): expert:leg_loss_front_right continued 80 MPC episodes on iCEM 100 x 1 x H 20.
 # python -m drake_metaloco.train --recipe recipes/tried/leg_loss_front_right_icem.yaml --out runs/expert_leg_loss_front_right_icem
 # Result: last 10 MPC episodes: distance 3.00 m, 1 falls (CEM original: see its MODEL.md)
 condition: leg_loss_front_right

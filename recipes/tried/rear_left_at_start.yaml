@@ -1,4 +1,4 @@
-# Tried (stop 13): the rear-left expert, its first two steps on four legs (planned in the four-legged box), for the three-legs meta-model
+# Tried (2026-12-16, not shipped): the rear-left expert, its first two steps on four legs (planned in the four-legged box), for the three-legs meta-model
 # python -m drake_metaloco.train --recipe recipes/tried/rear_left_at_start.yaml --out runs/expert_rear_left_at_start
 # Result: 41 episodes in 2.9 min; last 10 MPC episodes 2.44 m, 2 falls.
 condition: leg_loss_rear_left_at_start

@@ -1,4 +1,4 @@
-# Tried (stop 13): three_legs with the rear-left condition from an expert whose first two steps were on four legs
+# Tried (2026-12-16, not shipped): three_legs with the rear-left condition from an expert whose first two steps were on four legs
 # Its rear-left expert: recipes/tried/rear_left_at_start.yaml (--out runs/expert_rear_left_at_start): 41 episodes in 2.9 min, last 10 MPC episodes 2.44 m, 2 falls.
 # python -m drake_metaloco.meta_train --recipe recipes/tried/three_legs_rear_start.yaml --out runs/meta_three_legs_rear_start
 # Result (not shipped): 868 s; from the start, study seeds 10000-10009: rear left 7 of 10 (shipped three_legs: 7), rear right 1 of 10 (shipped: 5).
