@@ -68,7 +68,6 @@ class MbrlPlanner:
             self.sampler.upper.cpu().numpy(),
             planning_horizon=self.horizon,
         )
-        self._rows = 0
         self.model_evaluations_per_step = 0
 
     @property

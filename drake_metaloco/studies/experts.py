@@ -146,7 +146,7 @@ def _planner_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[st
 
 
 #: iCEM at about equal time per step (one iteration; populations chosen so that the MPC
-#: step takes about the same on one idle thread: benchmarks/horizon_speed in the README).
+#: step takes about 5 ms on one idle thread, measured with `expert:default?planner=icem&...`).
 HORIZON_SWEEP = ((10, 180), (15, 100), (20, 60), (25, 40))
 HORIZON_SWEEP_SCENARIOS = ("default", "push")
 

@@ -35,6 +35,17 @@ def tiny_config(**overrides) -> TrainingConfig:
     return TrainingConfig(**(values | overrides))
 
 
+def tiny_recipe(tmp_path, *, episodes: int, duration_s: float):
+    """A recipe file of one random episode and `episodes` MPC episodes of a tiny planner."""
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text(
+        f"episodes: {episodes}\nrandom_episodes: 1\nepisode_duration_s: {duration_s}\n"
+        "epochs_per_episode: 1\n"
+        "mpc: {planner_options: {population: 8, iterations: 1, horizon: 2}}\n"
+    )
+    return recipe
+
+
 def untrained_model() -> ForwardModel:
     model = ForwardModel(ForwardModelConfig(state_dim=34, action_dim=12))
     states = np.random.default_rng(0).normal(size=(50, 34))
@@ -178,11 +189,7 @@ def test_corrupted_expert_gives_a_clear_error(tmp_path):
 def test_the_same_command_continues_a_run_and_refuses_a_changed_recipe(tmp_path, capsys):
     from drake_metaloco.programs.train import main
 
-    recipe = tmp_path / "tiny.yaml"
-    recipe.write_text(
-        "episodes: 1\nrandom_episodes: 1\nepisode_duration_s: 0.2\nepochs_per_episode: 1\n"
-        "mpc: {planner_options: {population: 8, iterations: 1, horizon: 2}}\n"
-    )
+    recipe = tiny_recipe(tmp_path, episodes=1, duration_s=0.2)
     out = tmp_path / "run"
     assert main(["--recipe", str(recipe), "--out", str(out)]) == 0
     saved = (out / "recipe.yaml").read_text()
@@ -209,11 +216,7 @@ def test_ctrl_c_keeps_the_last_checkpoint_and_the_same_command_continues(tmp_pat
 
     from drake_metaloco.programs.train import main
 
-    recipe = tmp_path / "tiny.yaml"
-    recipe.write_text(
-        "episodes: 50\nrandom_episodes: 1\nepisode_duration_s: 0.3\nepochs_per_episode: 1\n"
-        "mpc: {planner_options: {population: 8, iterations: 1, horizon: 2}}\n"
-    )
+    recipe = tiny_recipe(tmp_path, episodes=50, duration_s=0.3)
     out = tmp_path / "run"
     command = [sys.executable, "-m", "drake_metaloco.train", "--recipe", str(recipe)]
     process = subprocess.Popen(  # Ctrl-C's default back: see test_simulate.default_ctrl_c
@@ -261,11 +264,7 @@ sys.exit(main(sys.argv[2:]))
 def test_a_kill_at_any_checkpoint_write_resumes_with_the_same_command(tmp_path):
     from drake_metaloco.programs.train import main
 
-    recipe = tmp_path / "tiny.yaml"
-    recipe.write_text(
-        "episodes: 1\nrandom_episodes: 1\nepisode_duration_s: 0.2\nepochs_per_episode: 1\n"
-        "mpc: {planner_options: {population: 8, iterations: 1, horizon: 2}}\n"
-    )
+    recipe = tiny_recipe(tmp_path, episodes=1, duration_s=0.2)
     reference = tmp_path / "reference"
     assert main(["--recipe", str(recipe), "--out", str(reference)]) == 0
     # Renames: the recipe, then per checkpoint the dataset, the checkpoint (the commit),

@@ -113,16 +113,12 @@ def _planner_option_defaults(planner_class) -> dict:
     return defaults
 
 
-def _planner_option_names(planner_class) -> set[str]:
-    return set(_planner_option_defaults(planner_class))
-
-
 def _planner_keys() -> tuple[str, ...]:
     from drake_metaloco.learning.planning import PLANNERS
 
     names = {"planner"}
     for planner_class in PLANNERS.values():
-        names |= _planner_option_names(planner_class)
+        names |= set(_planner_option_defaults(planner_class))
     return tuple(sorted(names))
 
 
@@ -148,6 +144,20 @@ def _split_query(query: str, keys: tuple[str, ...]) -> tuple[dict, list[str]]:
     return chosen, rest
 
 
+def _typed(what: str, key: str, value, default):
+    """`value` as the type of the option's `default` (an int where a float is wanted is
+    taken; None: an optional number), else a ControllerError naming the option."""
+    if default is None:
+        expected = type(value) if type(value) in (int, float) else float
+    else:
+        expected = type(default)
+    if expected is float and type(value) is int:
+        return float(value)
+    if type(value) is not expected:
+        raise ControllerError(f"{what} {key} needs a {expected.__name__}, got {value!r}")
+    return value
+
+
 def with_planner_overrides(config: MpcConfig, overrides: dict) -> MpcConfig:
     """`config` with `planner` and planner options replaced; another planner than the
     configured one starts from its own defaults."""
@@ -169,13 +179,7 @@ def with_planner_overrides(config: MpcConfig, overrides: dict) -> MpcConfig:
                 f"planner {planner!r} has no option {key!r}; its options: "
                 f"{', '.join(sorted(defaults))}"
             )
-        expected = type(defaults[key])
-        if expected is float and type(value) is int:
-            overrides[key] = float(value)
-        elif type(value) is not expected:
-            raise ControllerError(
-                f"planner option {key} needs a {expected.__name__}, got {value!r}"
-            )
+        overrides[key] = _typed("planner option", key, value, defaults[key])
     return dataclasses.replace(config, planner=planner, planner_options=options | overrides)
 
 
@@ -195,11 +199,19 @@ def _make_meta(spec: str, *, device: str) -> System:
 
     name_or_path, _, query = spec.partition("?")
     adapter_keys = tuple(field.name for field in dataclasses.fields(AdaptationConfig))
-    adapter_items = [item for item in query.split("&") if item.partition("=")[0] in adapter_keys]
-    planner_overrides, rest = _split_query(
-        "&".join(item for item in query.split("&") if item not in adapter_items), PLANNER_KEYS
-    )
-    overrides = _adapter_overrides("&".join([*adapter_items, *rest]))
+    adapter_values, rest = _split_query(query, adapter_keys)  # a name both have: the adapter's
+    planner_overrides, rest = _split_query("&".join(rest), PLANNER_KEYS)
+    if rest:
+        raise ControllerError(
+            f"bad meta controller option {rest[0]!r}; options are KEY=VALUE with KEY one of "
+            f"{', '.join(adapter_keys)} (the adapter's) or {', '.join(PLANNER_KEYS)} (the "
+            "planner's)"
+        )
+    defaults = AdaptationConfig()
+    overrides = {
+        key: _typed("meta controller option", key, value, getattr(defaults, key))
+        for key, value in adapter_values.items()
+    }
     return _load_learned(
         name_or_path,
         "meta-trained model",
@@ -213,41 +225,6 @@ def _make_meta(spec: str, *, device: str) -> System:
             planner_overrides=planner_overrides,
         ),
     )
-
-
-def _adapter_overrides(query: str) -> dict:
-    import dataclasses
-    import json
-
-    from drake_metaloco.learning.meta.adaptation import AdaptationConfig
-
-    valid = [field.name for field in dataclasses.fields(AdaptationConfig)]
-    overrides = {}
-    for item in filter(None, query.split("&")):
-        key, equals, text = item.partition("=")
-        if key not in valid or not equals:
-            raise ControllerError(
-                f"bad meta controller option {item!r}; options are KEY=VALUE with KEY one of "
-                f"{', '.join(valid)} (the adapter's) or {', '.join(PLANNER_KEYS)} (the "
-                "planner's)"
-            )
-        try:
-            value = json.loads(text)
-        except ValueError:
-            value = text
-        default = getattr(AdaptationConfig(), key)
-        if default is None:  # an optional number: a rate (float) or a window (int)
-            expected = type(value) if type(value) in (int, float) else float
-        else:
-            expected = type(default)
-        if expected is float and type(value) is int:
-            value = float(value)
-        if type(value) is not expected:
-            raise ControllerError(
-                f"meta controller option {key} needs a {expected.__name__}, got {text!r}"
-            )
-        overrides[key] = value
-    return overrides
 
 
 def _load_learned(name_or_path, what, marker_file, resolve, shipped, build) -> System:
