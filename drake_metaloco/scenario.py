@@ -122,6 +122,7 @@ def mirror_scenario(scenario: Scenario) -> Scenario:
     mirrored = copy.deepcopy(scenario)
     for push in mirrored.pushes:
         push.force_N = [push.force_N[0], -push.force_N[1], push.force_N[2]]
+        push.random_yaw_deg = [-angle for angle in reversed(push.random_yaw_deg)]
     for fault in mirrored.motor_faults:
         fault.joint = robot.mirrored_name(fault.joint)
         if fault.angle_rad is not None and robot.joint_type(fault.joint) == "hip_roll":

@@ -30,6 +30,13 @@ push:
     - {start_s: 6.0, duration_s: 0.2, force_N: [0.0, 10.0, 0.0]}
     - {start_s: 8.0, duration_s: 0.2, force_N: [0.0, -10.0, 0.0]}
 
+push_training:
+  description: "Three pushes of 8-16 N for 0.2 s, at random times (1-3, 4-6, 7-9 s) and in random horizontal directions, by seed: training the recovery from a push."
+  pushes:
+    - {duration_s: 0.2, force_N: [0.0, 12.0, 0.0], random_start_s: [1.0, 3.0], random_yaw_deg: [-180.0, 180.0], random_scale: [0.67, 1.33]}
+    - {duration_s: 0.2, force_N: [0.0, 12.0, 0.0], random_start_s: [4.0, 6.0], random_yaw_deg: [-180.0, 180.0], random_scale: [0.67, 1.33]}
+    - {duration_s: 0.2, force_N: [0.0, 12.0, 0.0], random_start_s: [7.0, 9.0], random_yaw_deg: [-180.0, 180.0], random_scale: [0.67, 1.33]}
+
 damaged_motor:
   description: "Front-right hip-pitch motor blocked at 0.5 rad from the start."
   motor_faults:
