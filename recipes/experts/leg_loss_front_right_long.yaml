@@ -1,0 +1,30 @@
+# python -m drake_metaloco.train --recipe recipes/experts/leg_loss_front_right_long.yaml --out models/learned/experts/leg_loss_front_right_long
+# The expert told of the loss, continued 200 MPC episodes on iCEM 100 x 1 x H 20 (leg lost at 1-7 s by seed).
+condition: leg_loss_front_right
+episodes: 200
+random_episodes: 1
+episode_duration_s: 10.0
+seed: 7
+epochs_per_episode: 5
+batch_size: 256
+learning_rate: 0.001
+heldout_fraction: 0.1
+mpc:
+  planner: icem
+  planner_options:
+    population: 100
+    iterations: 1
+    horizon: 20
+  reward_options:
+    height_target: 0.175
+  constrained: true
+  control_period_s: 0.02
+  max_velocity: 8.0
+  max_acceleration: 80.0
+  max_jerk: 8000.0
+  action_half_range: null
+  nominal_joint_positions: null
+  stance_after_loss: null
+init_from: leg_loss_front_right
+init_data: true
+three_leg_stance: after-loss
