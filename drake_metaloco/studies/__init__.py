@@ -3,4 +3,11 @@
 Importing the package registers every study (`registry.STUDIES`); `evaluate` runs one.
 """
 
-from drake_metaloco.studies import experts, friction, meta, three_legs, velocity  # noqa: F401
+from drake_metaloco.studies import (  # noqa: F401
+    experts,
+    friction,
+    meta,
+    sudden_events,
+    three_legs,
+    velocity,
+)

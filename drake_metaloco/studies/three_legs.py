@@ -3,6 +3,8 @@ lateral force on both sides with mirrored data."""
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -125,28 +127,46 @@ def leg_loss_time_s(seed: int) -> float:
     return 2.0 + (seed * 37 % 41) / 10.0
 
 
+def late_leg_loss_time_s(seed: int) -> float:
+    """When the leg is lost in a `leg_loss_late` episode: 1.0 to 8.0 s in 0.1 s steps."""
+    return 1.0 + (seed * 37 % 71) / 10.0
+
+
+LossTime = Callable[[int], float]
 LEG_LOSS_LABEL = "meta-trained, three legs"
 
 
-def _leg_loss_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
-    label = LEG_LOSS_LABEL
-    tasks = [
-        EpisodeTask(label, "no damage", META_THREE_LEGS, "default", s, keep_series=True)
-        for s in seeds(seed, episodes)
-    ]
-    for leg in LEGS:
-        for s in seeds(seed, episodes):
-            text = _leg_text(leg, leg_loss_time_s(s))
-            tasks.append(
-                EpisodeTask(label, leg, META_THREE_LEGS, "default", s, text, keep_series=True)
-            )
+def leg_loss_tasks(
+    rows: Sequence[tuple[str, str, Sequence[str]]],
+    episodes: int,
+    seed: int,
+    loss_time: LossTime,
+    *,
+    no_damage: bool = True,
+) -> list[EpisodeTask]:
+    """Each (label, controller, legs) row walking on four legs, then losing each of its legs
+    at `loss_time(seed)`; with `no_damage`, its walk without a loss too."""
+    tasks = []
+    for label, controller, legs in rows:
+        columns = [("no damage", "")] if no_damage else []
+        columns += [(leg, "") for leg in legs]
+        for column, _ in columns:
+            for s in seeds(seed, episodes):
+                text = "" if column == "no damage" else _leg_text(column, loss_time(s))
+                tasks.append(
+                    EpisodeTask(label, column, controller, "default", s, text, keep_series=True)
+                )
     return tasks
 
 
-def _leg_loss_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
+def leg_loss_report(
+    rows: Rows, out: Path, labels: Sequence[str], loss_time: LossTime, times_text: str
+) -> tuple[str, dict[str, Any]]:
+    """Per row and leg: survival, distance in all and before and after the loss, the
+    condition recognised (meta controllers), and the likelihood plot of the first row."""
     groups = group_rows(rows)
-    names = condition_names_of(rows, LEG_LOSS_LABEL)
     lines = table_head(
+        "controller",
         "lower leg lost",
         "success",
         "distance in 10 s",
@@ -155,38 +175,43 @@ def _leg_loss_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
         "most likely condition 0.5–1.5 s after the loss",
     )
     summary: dict[str, Any] = {}
-    for column in ("no damage", *LEGS):
-        cell = groups.get((LEG_LOSS_LABEL, column))
-        if not cell:
-            continue
-        summary[column] = cell_summary(cell)
-        if column == "no damage":
-            lines.append(f"| none (four legs) | {format_cell(summary[column])} | | | | |")
-            continue
-        before, after, chosen = _around_the_loss(cell, out, names)
-        summary[column] |= {
-            "distance_before_loss_mean_m": mean_std(before)[0],
-            "distance_after_loss_mean_m": mean_std(after)[0],
-            "detected_as": {name: chosen.count(name) for name in sorted(set(chosen))},
-        }
-        detected = ", ".join(
-            f"{name} ×{count}" for name, count in summary[column]["detected_as"].items()
+    for label in labels:
+        names = condition_names_of(rows, label)
+        columns = sorted(
+            {column for row, column in groups if row == label},
+            key=lambda c: (c != "no damage", LEGS.index(c) if c in LEGS else 0),
         )
-        lines.append(
-            f"| {column} | {format_success(summary[column])} | "
-            f"{format_distance(summary[column])} | {mean_std(before)[0]:.2f} m | "
-            f"{mean_std(after)[0]:.2f} m | {detected} |"
-        )
+        for column in columns:
+            cell = groups[(label, column)]
+            entry = summary.setdefault(label, {})[column] = cell_summary(cell)
+            if column == "no damage":
+                lines.append(f"| {label} | none (four legs) | {format_cell(entry)} | | | | |")
+                continue
+            before, after, chosen = _around_the_loss(cell, out, names, loss_time)
+            entry |= {
+                "distance_before_loss_mean_m": mean_std(before)[0],
+                "distance_after_loss_mean_m": mean_std(after)[0],
+                "detected_as": {name: chosen.count(name) for name in sorted(set(chosen))},
+            }
+            detected = ", ".join(f"{name} ×{count}" for name, count in entry["detected_as"].items())
+            lines.append(
+                f"| {label} | {column} | {format_success(entry)} | {format_distance(entry)} | "
+                f"{mean_std(before)[0]:.2f} m | {mean_std(after)[0]:.2f} m | {detected} |"
+            )
     lines.append(
-        "\nThe leg is lost at 2.0–6.0 s (by seed, `leg_loss_time_s`); an episode that falls "
-        f"counts its distance up to the fall. {PAPER_LEG_LOSS}"
+        f"\nThe leg is lost at {times_text} (by seed); an episode that falls counts its "
+        f"distance up to the fall. {PAPER_LEG_LOSS}"
     )
-    _leg_loss_plot(rows, out, names)
+    if labels:
+        _leg_loss_plot(rows, out, condition_names_of(rows, labels[0]), labels[0], loss_time)
     return "\n".join(lines), summary
 
 
+LEG_LOSS_ROWS = ((LEG_LOSS_LABEL, META_THREE_LEGS, LEGS),)
+
+
 def _around_the_loss(
-    cell: Rows, out: Path, names: list[str]
+    cell: Rows, out: Path, names: list[str], loss_time: LossTime
 ) -> tuple[list[float], list[float], list[str]]:
     """Per episode of the cell: the distance before and after the loss, and the condition
     most likely 0.5–1.5 s after it."""
@@ -195,7 +220,7 @@ def _around_the_loss(
         data = series_of(row, out)
         if data is None:
             continue
-        loss = leg_loss_time_s(int(row["seed"]))
+        loss = loss_time(int(row["seed"]))
         times, x = data["times_s"], data["base_positions"][:, 0]
         at_loss = int(np.searchsorted(times, loss))
         if at_loss < len(times):
@@ -211,21 +236,24 @@ def _around_the_loss(
     return before, after, chosen
 
 
-def _leg_loss_plot(rows: Rows, out: Path, names: list[str]) -> None:
+def _leg_loss_plot(
+    rows: Rows, out: Path, names: list[str], label: str, loss_time: LossTime
+) -> None:
     """Mean condition likelihoods against the time since the loss, one panel per leg."""
     from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
 
     plt = pyplot()
     figure, axes = plt.subplots(1, len(LEGS), figsize=(14, 3.2), sharey=True)
+    drawn = False
     for axis, leg in zip(axes, LEGS, strict=True):
         curves = []
         for row in rows:
-            if row["column"] != leg:
+            if row["column"] != leg or row["row"] != label:
                 continue
             data = series_of(row, out)
             if data is None or "condition_likelihoods" not in data:
                 continue
-            relative = data["condition_times_s"] - leg_loss_time_s(int(row["seed"]))
+            relative = data["condition_times_s"] - loss_time(int(row["seed"]))
             grid = np.arange(-1.0, 3.0, CONTROL_PERIOD_S)
             likelihoods = data["condition_likelihoods"]
             curve = np.full((len(grid), likelihoods.shape[1]), np.nan)
@@ -235,6 +263,7 @@ def _leg_loss_plot(rows: Rows, out: Path, names: list[str]) -> None:
             curves.append(curve)
         if not curves:
             continue
+        drawn = True
         mean = np.nanmean(np.array(curves), axis=0)
         for index in range(mean.shape[1]):
             name = names[index] if index < len(names) else f"condition {index}"
@@ -244,7 +273,8 @@ def _leg_loss_plot(rows: Rows, out: Path, names: list[str]) -> None:
         axis.set_xlabel("time since the loss (s)")
         axis.grid(alpha=0.3)
     axes[0].set_ylabel("condition likelihood")
-    axes[-1].legend(fontsize=6)
+    if drawn:
+        axes[-1].legend(fontsize=6)
     figure.tight_layout()
     figure.savefig(out / "leg_loss_likelihoods.png", dpi=110)
     plt.close(figure)
@@ -318,8 +348,25 @@ register(
         "a lower leg lost at 2–6 s of a walk on four legs: the three-legs meta-model "
         "recognising the loss and walking on",
         10,
-        _leg_loss_tasks,
-        _leg_loss_report,
+        functools.partial(leg_loss_tasks, LEG_LOSS_ROWS, loss_time=leg_loss_time_s),
+        functools.partial(
+            leg_loss_report,
+            labels=[LEG_LOSS_LABEL],
+            loss_time=leg_loss_time_s,
+            times_text="2.0–6.0 s",
+        ),
+    ),
+    Study(
+        "leg_loss_late",
+        "as leg_loss, with the loss at 1–8 s: early in the walk and late",
+        10,
+        functools.partial(leg_loss_tasks, LEG_LOSS_ROWS, loss_time=late_leg_loss_time_s),
+        functools.partial(
+            leg_loss_report,
+            labels=[LEG_LOSS_LABEL],
+            loss_time=late_leg_loss_time_s,
+            times_text="1.0–8.0 s",
+        ),
     ),
     Study(
         "mirror_lateral_force",
