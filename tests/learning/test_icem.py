@@ -1,16 +1,22 @@
 """iCEM: coloured noise of the requested spectrum, fewer model rows than CEM for the same
-optimum, carried-over elites shifted and projected inside the limits."""
+optimum, and what each of its parts does to the plan: the elites carried from the last
+step, the elites kept between iterations, the mean as a candidate, momentum and the
+noise exponent. Every test here runs `plan()`, i.e. `_plan`, the code production runs,
+and watches the candidates it scores."""
 
 import numpy as np
 import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
-from test_planner import TOY_INDICES, VELOCITY_ONLY, toy_sampler
+from test_planner import TOY_INDICES, VELOCITY_ONLY, toy_sampler, velocity_is_first_action
 from test_sampling import POSITION_TOLERANCE, limit_violations, viable_problems
 
-from drake_metaloco.learning import CrossEntropyPlanner, WalkingReward
+from drake_metaloco.learning import ConstrainedActionSampler, CrossEntropyPlanner, WalkingReward
 from drake_metaloco.learning.planning.colored_noise import colored_noise
 from drake_metaloco.learning.planning.icem import ICEMPlanner
+
+ACTION_DIM = 12
+COMMAND = 0.3
 
 
 @pytest.mark.parametrize("beta", [0.0, 1.0, 2.0])
@@ -34,6 +40,41 @@ def _best_return(planner, seed: int) -> float:
     planner.reset(seed)
     planner.plan(torch.zeros(5), torch.zeros(3, 12), 0.3)
     return planner.last_predicted_return
+
+
+def _scored(planner: ICEMPlanner) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """Records every batch of candidates `_plan` scores, with their returns, one entry
+    per iteration (the planner's own roll-outs, unchanged)."""
+    batches = []
+    roll_out = planner._returns
+
+    def spy(state, sequences, commanded_velocity, latent):
+        returns = roll_out(state, sequences, commanded_velocity, latent)
+        batches.append((sequences.clone(), returns.clone()))
+        return returns
+
+    planner._returns = spy
+    return batches
+
+
+def _contains_row(sequences: torch.Tensor, row: torch.Tensor) -> bool:
+    return bool((sequences == row).flatten(1).all(dim=1).any())
+
+
+def _optimum(horizon: int) -> float:
+    """The return of holding every joint at COMMAND: velocity at the command every step."""
+    return horizon * float(VELOCITY_ONLY(torch.tensor([COMMAND, 0.0, 0.0, 0.0, 0.0]), COMMAND))
+
+
+def _toy_icem(sampler=None, **options) -> ICEMPlanner:
+    options = {"population": 10, "iterations": 1, "horizon": 8, "seed": 0} | options
+    return ICEMPlanner(
+        _position_model, VELOCITY_ONLY, sampler or toy_sampler(ACTION_DIM), **options
+    )
+
+
+def _held(value: float, rows: int) -> torch.Tensor:
+    return torch.full((rows, ACTION_DIM), value)
 
 
 def test_icem_finds_the_optimum_with_fewer_model_rows_than_cem():
@@ -62,29 +103,28 @@ def test_icem_candidates_and_carried_elites_obey_every_limit(problem):
     planner = ICEMPlanner(
         model, reward, sampler, population=30, iterations=2, horizon=12, seed=seed
     )
-    mean = history[-1].expand(12, -1)
-    std = torch.full((12, sampler.action_dim), 0.5)
-    sequences = planner._colored_sequences(mean, std, 30, history)
-    violations = limit_violations(sampler, history, sequences)
-    assert violations["box"] <= 0.0
-    assert max(violations[k] for k in ("velocity", "acceleration", "jerk")) <= POSITION_TOLERANCE
-    planner.plan(torch.zeros(5), history, 0.3)
+    scored = _scored(planner)
+    action = planner.plan(torch.zeros(5), history, 0.3)
     warm = planner.warm_start
     assert warm.shape == (1 + planner.num_kept, 12, sampler.action_dim)
     # At the next step the history has moved by the chosen action; the kept elites are
-    # shifted by one step and projected onto the new limits.
-    next_history = torch.cat((history[1:], warm[1:2, 0])) if planner.num_kept else history
-    _, carried = planner._warm(next_history)
-    if planner.num_kept:
-        shifted = torch.cat((warm[1:, 1:], warm[1:, -1:]), dim=1)
-        np.testing.assert_allclose(
-            carried, planner.shifted_elites_projected(shifted, next_history), atol=1e-6
+    # shifted by one step and projected onto the new limits with the fresh samples.
+    next_history = torch.cat((history[1:], action.unsqueeze(0)))
+    first_step = len(scored)
+    planner.plan(torch.zeros(5), next_history, 0.3)
+    for index, (sequences, _) in enumerate(scored):
+        violations = limit_violations(
+            sampler, history if index < first_step else next_history, sequences
         )
-        violations = limit_violations(sampler, next_history, carried)
         assert violations["box"] <= 0.0
         assert (
             max(violations[k] for k in ("velocity", "acceleration", "jerk")) <= POSITION_TOLERANCE
         )
+    carried = scored[first_step][0][planner.populations[0] :][: planner.num_kept]
+    assert len(carried) == planner.num_kept
+    if planner.num_kept:  # the carried rows are the shifted elites, projected
+        shifted = torch.cat((warm[1:, 1:], warm[1:, -1:]), dim=1)
+        np.testing.assert_allclose(carried, sampler.project(shifted, next_history), atol=1e-6)
 
 
 def test_icem_budget_counts_every_candidate():
@@ -99,3 +139,135 @@ def test_icem_budget_counts_every_candidate():
     assert planner.populations == [100, 80, 64]
     assert planner.num_elites == 10 and planner.num_kept == 3
     assert planner.model_evaluations_per_step == (100 + 80 + 64 + 3 * 3 + 1) * 10
+    # A warm-started step scores exactly that many rows.
+    scored = _scored(planner)
+    planner.plan(torch.zeros(5), torch.zeros(3, 12), 0.3)
+    scored.clear()
+    planner.plan(torch.zeros(5), torch.zeros(3, 12), 0.3)
+    rows = sum(len(sequences) for sequences, _ in scored)
+    assert rows * planner.horizon == planner.model_evaluations_per_step
+
+
+def test_a_carried_elite_better_than_every_fresh_sample_is_the_plan():
+    # The robot holds the optimum already; the carried mean (zeros) is poor, the carried
+    # elite (the optimum) is the best candidate there is.
+    planner = _toy_icem(keep_elite_fraction=0.5, initial_std=0.05)
+    assert planner.num_kept == 1
+    planner.warm_start = torch.stack((torch.zeros(8, ACTION_DIM), _held(COMMAND, 8)))
+    scored = _scored(planner)
+    action = planner.plan(torch.zeros(5), _held(COMMAND, 3), COMMAND)
+    assert torch.equal(action, torch.full((ACTION_DIM,), COMMAND))
+    assert planner.last_predicted_return == pytest.approx(_optimum(8))
+    fresh = scored[0][1][: planner.populations[0]]
+    assert float(fresh.max()) < _optimum(8) - 1e-3  # no fresh sample found it
+
+
+def test_the_elites_kept_from_an_iteration_are_scored_again_at_the_next():
+    for seed in range(4):
+        planner = _toy_icem(
+            population=20, iterations=3, elite_fraction=0.2, keep_elite_fraction=0.5, seed=seed
+        )
+        assert planner.num_kept == 2
+        scored = _scored(planner)
+        planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
+        assert len(scored) == 3
+        best = []
+        for (previous, previous_returns), (sequences, returns) in zip(
+            scored, scored[1:], strict=False
+        ):
+            for row in torch.topk(previous_returns, planner.num_kept).indices:
+                assert _contains_row(sequences, previous[row]), seed
+            best.append((float(previous_returns.max()), float(returns.max())))
+        # So an iteration never loses the best candidate of the last one.
+        assert all(after >= before for before, after in best), (seed, best)
+
+
+def test_the_mean_is_scored_at_the_last_iteration_and_is_the_plan_when_best():
+    # The carried mean holds the optimum; the samples around it are wide and miss it.
+    planner = _toy_icem(initial_std=0.5)
+    planner.warm_start = _held(COMMAND, 8).unsqueeze(0)
+    scored = _scored(planner)
+    action = planner.plan(torch.zeros(5), _held(COMMAND, 3), COMMAND)
+    sequences, returns = scored[-1]
+    assert torch.equal(sequences[-1], _held(COMMAND, 8))  # the mean, last
+    assert torch.equal(action, torch.full((ACTION_DIM,), COMMAND))
+    assert planner.last_predicted_return == pytest.approx(_optimum(8))
+    assert float(returns[:-1].max()) < _optimum(8) - 1e-3
+
+
+def _free_sampler() -> ConstrainedActionSampler:
+    """A wide box without smoothness limits: the candidates are the raw samples."""
+    return ConstrainedActionSampler(
+        np.full(ACTION_DIM, -10.0), np.full(ACTION_DIM, 10.0), constrained=False
+    )
+
+
+@pytest.mark.parametrize("momentum", [0.0, 0.7])
+def test_momentum_keeps_that_share_of_the_old_mean(momentum):
+    planner = _toy_icem(_free_sampler(), population=50, momentum=momentum)
+    carried = torch.linspace(-1.0, 1.0, 8).unsqueeze(1).expand(8, ACTION_DIM)
+    planner.warm_start = carried.unsqueeze(0)
+    old_mean = torch.cat((carried[1:], carried[-1:]))  # shifted by one step
+    scored = _scored(planner)
+    planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
+    sequences, returns = scored[0]
+    elite_mean = sequences[torch.topk(returns, planner.num_elites).indices].mean(dim=0)
+    new_mean = planner.warm_start[0]
+    expected = (1.0 - momentum) * elite_mean + momentum * old_mean
+    np.testing.assert_allclose(new_mean, expected, atol=1e-5)
+    assert float((elite_mean - old_mean).abs().max()) > 0.1  # the two differ
+
+
+@pytest.mark.parametrize("momentum", [0.0, 0.9])
+def test_momentum_keeps_that_share_of_the_old_std(momentum):
+    # Velocity = joint 0 and a smooth reward: the elites are the sequences nearest the
+    # command, far narrower than the 5 rad the samples start with.
+    reward = WalkingReward(
+        indices=TOY_INDICES,
+        velocity_scale=5.0,
+        height_weight=0.0,
+        roll_weight=0.0,
+        pitch_weight=0.0,
+        yaw_weight=0.0,
+    )
+    sampler = ConstrainedActionSampler(
+        np.full(ACTION_DIM, -100.0), np.full(ACTION_DIM, 100.0), constrained=False
+    )
+    planner = ICEMPlanner(
+        velocity_is_first_action,
+        reward,
+        sampler,
+        population=400,
+        iterations=2,
+        horizon=8,
+        momentum=momentum,
+        initial_std=5.0,
+    )
+    scored = _scored(planner)
+    planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
+    (first, first_returns), (second, _) = scored
+    elite_std = first[torch.topk(first_returns, planner.num_elites).indices].std(
+        dim=0, correction=0
+    )[:, 0]
+    expected = float(((1.0 - momentum) * elite_std + momentum * 5.0).mean())
+    spread = float(second[: planner.populations[1], :, 0].std(dim=0).mean())
+    assert spread == pytest.approx(expected, rel=0.1)
+    assert float(elite_std.mean()) < 0.6 * 5.0  # so the share kept matters
+
+
+def _roughness(noise_exponent: float) -> float:
+    """Mean squared step-to-step change of the first iteration's samples, per variance:
+    2 for white noise, near 0 for smooth (brown) sequences."""
+    planner = _toy_icem(
+        _free_sampler(), population=400, horizon=32, noise_exponent=noise_exponent, initial_std=1.0
+    )
+    scored = _scored(planner)
+    planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
+    sequences = scored[0][0][: planner.populations[0]]
+    return float(sequences.diff(dim=1).pow(2).mean() / sequences.var(dim=1).mean())
+
+
+def test_a_higher_noise_exponent_draws_smoother_candidates():
+    white, pink, brown = (_roughness(beta) for beta in (0.0, 1.0, 2.5))
+    assert white == pytest.approx(2.0, rel=0.1)
+    assert white > 2 * pink > 0 and pink > 2 * brown > 0

@@ -9,9 +9,7 @@ import torch
 from torch import Tensor
 
 from drake_metaloco.learning.planning.colored_noise import colored_noise
-from drake_metaloco.learning.planning.planners import (
-    WarmStartedPlanner,
-)
+from drake_metaloco.learning.planning.planners import WarmStartedPlanner
 
 
 class ICEMPlanner(WarmStartedPlanner):
@@ -69,15 +67,10 @@ class ICEMPlanner(WarmStartedPlanner):
         rows = sum(self.populations) + self.iterations * self.num_kept + 1
         self.model_evaluations_per_step = rows * self.horizon
 
-    def _warm(self, history: Tensor) -> tuple[Tensor, Tensor | None]:
-        """The mean to start from and the previous step's kept elites, both shifted by one
-        step; the elites projected onto this step's constraints."""
-        mean, kept = self._shifted(history)
-        return mean, (self.shifted_elites_projected(kept, history) if kept is not None else None)
-
     def _shifted(self, history: Tensor) -> tuple[Tensor, Tensor | None]:
         """The previous step's mean and kept elites shifted by one step, not yet projected
-        (the elites are projected with the first iteration's samples, in one pass)."""
+        (`_plan` projects the elites with the first iteration's samples, in one pass, onto
+        the limits that hold after `history`: they move with the last actions)."""
         previous = self._previous_mean
         if previous is None:
             return history[-1].expand(self.horizon, -1).clone(), None
@@ -89,14 +82,6 @@ class ICEMPlanner(WarmStartedPlanner):
             )
         shifted = torch.cat((previous[:, 1:], previous[:, -1:]), dim=1)
         return shifted[0], (shifted[1:] if len(shifted) > 1 else None)
-
-    def shifted_elites_projected(self, shifted: Tensor, history: Tensor) -> Tensor:
-        """Sequences already shifted by one step, projected onto the constraints that hold
-        after `history` (the limits move with the last actions)."""
-        return self.sampler.project(shifted.transpose(0, 1).contiguous().transpose(0, 1), history)
-
-    def _colored_sequences(self, mean: Tensor, std: Tensor, count: int, history: Tensor) -> Tensor:
-        return self.sampler.project(self._colored_raw(mean, std, count).transpose(0, 1), history)
 
     def _colored_raw(self, mean: Tensor, std: Tensor, count: int) -> Tensor:
         """`count` raw sequences around `mean`, step-major (H, N, A) as the projection
