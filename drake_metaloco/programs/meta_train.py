@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import sys
 import time
@@ -40,10 +41,14 @@ from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_train
 from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
 from drake_metaloco.programs.artifacts import (
+    atomic_write_file,
     atomic_write_text,
+    check_output_folder,
     git_commit,
     interrupted,
+    output_lock,
     portable_path,
+    refuse_finished,
 )
 from drake_metaloco.programs.meta_conditions import (
     Condition,
@@ -178,7 +183,7 @@ def run_meta_training(
         },
     }
     meta_model.metadata["provenance"] = provenance
-    meta_model.save(out / META_MODEL_FILE)
+    atomic_write_file(out / META_MODEL_FILE, meta_model.save)
     settings = {
         "mpc": mpc_config.to_dict(),
         # The action-box centre of each condition (None: the four-legged pose); the MPC
@@ -189,12 +194,13 @@ def run_meta_training(
         "adaptation": dataclasses.asdict(adaptation),
         "provenance": provenance,
     }
-    (out / META_CONFIG_FILE).write_text(json.dumps(settings, indent=2, default=str) + "\n")
+    atomic_write_text(out / META_CONFIG_FILE, json.dumps(settings, indent=2, default=str) + "\n")
     if log_rows:
-        with (out / META_LOG_FILE).open("w", newline="") as file:
-            writer = csv.DictWriter(file, fieldnames=list(log_rows[-1]), restval="")
-            writer.writeheader()
-            writer.writerows(log_rows)
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=list(log_rows[-1]), restval="")
+        writer.writeheader()
+        writer.writerows(log_rows)
+        atomic_write_text(out / META_LOG_FILE, buffer.getvalue())
         plot_meta_learning_curve(out / META_LOG_FILE, out / META_CURVE_FILE)
     return provenance
 
@@ -277,9 +283,10 @@ def run_pooled_training(
         "train_loss": losses["train_loss"],
         "heldout_loss": losses["heldout_loss"],
     }
-    model.save(out / EXPERT_MODEL_FILE, metadata={"pooled_from": list(experts)})
+    metadata = {"pooled_from": list(experts)}
+    atomic_write_file(out / EXPERT_MODEL_FILE, lambda path: model.save(path, metadata=metadata))
     expert = {"mpc": mpc_config.to_dict(), "training": provenance}
-    (out / EXPERT_CONFIG_FILE).write_text(json.dumps(expert, indent=2) + "\n")
+    atomic_write_text(out / EXPERT_CONFIG_FILE, json.dumps(expert, indent=2) + "\n")
     return provenance
 
 
@@ -327,8 +334,21 @@ def _provenance(
     }
 
 
+def check_out(out: Path) -> None:
+    """Raises OutputError unless `out` can take a new model: a meta-training run cannot
+    be continued, so a folder holding a finished model or study is never written."""
+    check_output_folder(out)
+    refuse_finished(out, instead="choose a new --out (to remake it there, remove it first)")
+
+
 def run_recipe(recipe: MetaTrainingRecipe, out: Path) -> tuple[dict[str, Any], str]:
     """Runs a recipe; returns its provenance and a line saying what it wrote."""
+    check_out(out)
+    with output_lock(out):
+        return _run_recipe(recipe, out)
+
+
+def _run_recipe(recipe: MetaTrainingRecipe, out: Path) -> tuple[dict[str, Any], str]:
     if recipe.pooled:
         provenance = run_pooled_training(
             recipe.experts,
@@ -355,6 +375,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     set_torch_threads(DEFAULT_TORCH_THREADS)
     try:
+        check_out(args.out)
         values = apply_overrides(read_recipe_file(args.recipe), args.set)
         recipe = MetaTrainingRecipe.from_dict(values)
         provenance, done = run_recipe(recipe, args.out)

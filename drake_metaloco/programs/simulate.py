@@ -13,9 +13,7 @@ import hashlib
 import json
 import logging
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from pydrake.geometry import Meshcat, MeshcatParams
@@ -32,7 +30,13 @@ from drake_metaloco.blocks.controllers import (
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner, episode_metrics
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
-from drake_metaloco.programs.artifacts import atomic_write_text, interrupted
+from drake_metaloco.programs.artifacts import (
+    OutputError,
+    atomic_write_text,
+    check_output_file,
+    interrupted,
+    is_regular_or_new,
+)
 from drake_metaloco.scenario import (
     Scenario,
     ScenarioError,
@@ -148,21 +152,6 @@ def run(
     return metrics
 
 
-def check_writable(path: Path, flag: str) -> None:
-    """Raises ScenarioError unless a file can be written at `path` (its folder is created)."""
-    try:
-        if path.is_dir():
-            raise OSError("it is a directory")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.probe."):
-            pass
-        if path.exists() and not os.access(path, os.W_OK):
-            raise OSError("it is not writable")
-    except OSError as error:
-        reason = error.strerror or str(error)
-        raise ScenarioError(f"cannot write {flag} {path}: {reason}") from None
-
-
 def _write_condition_series(path: Path, extras: dict) -> None:
     names = extras["condition_names"]
     lines = ["time_s," + ",".join(f"likelihood_{name}" for name in names) + ",most_likely"]
@@ -257,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         # Checked before the work, so a long run never ends in an unwritable path.
         for flag, path in (("--output", replay), ("--metrics-json", args.metrics_json)):
             if path is not None:
-                check_writable(Path(path), flag)
+                check_output_file(Path(path), flag)
         metrics = run(
             scenario=scenario,
             scenario_name=args.scenario,
@@ -266,19 +255,17 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             replay_path=replay,
             stop_on_fall=not args.continue_after_fall,
-            condition_series_path=(
-                args.metrics_json.with_suffix(".conditions.csv") if args.metrics_json else None
-            ),
+            condition_series_path=_condition_series_path(args.metrics_json),
             progress=sys.stderr.isatty(),
         )
-    except (ScenarioError, ControllerError) as error:
+        print(_summary(metrics))
+        if args.metrics_json is not None:
+            atomic_write_text(args.metrics_json, json.dumps(_json_safe(metrics), indent=2) + "\n")
+    except (ScenarioError, ControllerError, OutputError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return interrupted("no replay or metrics written")
-    print(_summary(metrics))
-    if args.metrics_json is not None:
-        atomic_write_text(args.metrics_json, json.dumps(_json_safe(metrics), indent=2) + "\n")
     if metrics["diverged"]:
         print(
             f"error: the simulation diverged at {metrics['diverged_at_s']:.2f} s; the metrics "
@@ -287,6 +274,13 @@ def main(argv: list[str] | None = None) -> int:
         )
         return DIVERGED_EXIT_CODE
     return 0
+
+
+def _condition_series_path(metrics_json: Path | None) -> Path | None:
+    """The CSV beside the metrics file; none beside a device or FIFO (e.g. /dev/stdout)."""
+    if metrics_json is None or not is_regular_or_new(metrics_json):
+        return None
+    return metrics_json.with_suffix(".conditions.csv")
 
 
 def _json_safe(value):

@@ -19,7 +19,6 @@ import argparse
 import csv
 import io
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -49,11 +48,16 @@ from drake_metaloco.learning.models.forward_model import (
 )
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
 from drake_metaloco.programs.artifacts import (
+    OutputError,
     atomic_torch_save,
+    atomic_write_file,
     atomic_write_text,
+    check_output_folder,
     deferred_interrupts,
     git_commit,
     interrupted,
+    output_lock,
+    refuse_finished,
 )
 from drake_metaloco.programs.recipes import (
     RECIPE_FILE,
@@ -214,8 +218,7 @@ class Trainer:
         are only ever appended). The log, model and expert.json are derived from the
         checkpoint and rewritten at the next one.
         """
-        self.dataset.save(self.out / (DATASET_FILE + ".tmp.npz"))
-        os.replace(self.out / (DATASET_FILE + ".tmp.npz"), self.out / DATASET_FILE)
+        atomic_write_file(self.out / DATASET_FILE, self.dataset.save)
         checkpoint = {
             "format": "drake_metaloco.training_checkpoint",
             "version": 1,
@@ -286,8 +289,9 @@ class Trainer:
             "episodes_done": self.next_episode,
             "transitions": len(self.dataset),
         }
-        self.model.save(self.out / (EXPERT_MODEL_FILE + ".tmp"), metadata=metadata)
-        os.replace(self.out / (EXPERT_MODEL_FILE + ".tmp"), self.out / EXPERT_MODEL_FILE)
+        atomic_write_file(
+            self.out / EXPERT_MODEL_FILE, lambda path: self.model.save(path, metadata=metadata)
+        )
         mpc_rows = [row for row in self.rows if row["controller"] == "mpc"]
         expert = {
             "mpc": self.config.mpc.to_dict(),
@@ -341,11 +345,28 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def check_out(out: Path) -> None:
+    """Raises OutputError unless `out` can take a run: a folder (or none yet) that holds
+    no finished model or study, unless it is a resumable run (its checkpoint)."""
+    check_output_folder(out)
+    if not (out / CHECKPOINT_FILE).is_file():
+        refuse_finished(
+            out,
+            instead=f"it is no resumable run (no {CHECKPOINT_FILE}); train into a new --out, "
+            f"or fine-tune from it with --set init_from={out}",
+        )
+
+
 def train(
     config: TrainingConfig, out: Path, *, resume: bool = False, progress: bool = True
 ) -> Trainer:
     """Runs (or resumes) a training run in `out`; returns the trainer at the end."""
-    out.mkdir(parents=True, exist_ok=True)
+    check_out(out)
+    with output_lock(out):
+        return _train(config, out, resume=resume, progress=progress)
+
+
+def _train(config: TrainingConfig, out: Path, *, resume: bool, progress: bool) -> Trainer:
     config_path = out / CONFIG_FILE
     if resume:
         if not (out / CHECKPOINT_FILE).is_file():
@@ -409,9 +430,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     set_torch_threads(args.threads)
     try:
+        check_out(args.out)  # before the recipe is resolved (a stance is optimised)
         config, resume = recipe_for(args.recipe, args.set, args.out)
         trainer = train(config, args.out, resume=resume)
-    except (TrainingError, ScenarioError, RecipeError) as error:
+    except (TrainingError, ScenarioError, RecipeError, OutputError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

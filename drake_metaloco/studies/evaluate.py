@@ -23,7 +23,15 @@ from pathlib import Path
 from typing import Any
 
 from drake_metaloco.blocks.controllers import ControllerError
-from drake_metaloco.programs.artifacts import interrupted
+from drake_metaloco.programs.artifacts import (
+    FINISHED_MODEL_FILES,
+    OutputError,
+    atomic_write_text,
+    check_output_folder,
+    interrupted,
+    output_lock,
+    refuse_finished,
+)
 from drake_metaloco.scenario import ScenarioError
 from drake_metaloco.studies.registry import STUDIES, get_study
 from drake_metaloco.studies.runner import (
@@ -69,6 +77,36 @@ def evaluate(
         raise EvaluationError(f"--duration must be positive, got {duration_s}")
     options = {"study": study_name, "episodes": episodes, "seed": seed, "duration_s": duration_s}
     out = out or default_output(study_name, episodes, seed, duration_s, study.default_episodes)
+    check_output_folder(out)
+    refuse_finished(out, files=FINISHED_MODEL_FILES, instead="choose another --out")
+    with output_lock(out):  # one study run per folder at a time
+        return _evaluate_in(
+            study,
+            out,
+            options,
+            rerun_rows=rerun_rows,
+            workers=workers,
+            progress=progress,
+            executor=executor,
+            ray_address=ray_address,
+        )
+
+
+def _evaluate_in(
+    study: Any,
+    out: Path,
+    options: dict[str, Any],
+    *,
+    rerun_rows: Sequence[str],
+    workers: int,
+    progress: bool,
+    executor: str,
+    ray_address: str | None,
+) -> dict[str, Any]:
+    """`evaluate` in the folder it holds."""
+    study_name, episodes, seed, duration_s = (
+        options[key] for key in ("study", "episodes", "seed", "duration_s")
+    )
     _check_same_options(out, options)
     all_tasks = [
         dataclasses.replace(task, duration_s=duration_s or task.duration_s)
@@ -81,11 +119,17 @@ def evaluate(
             f"no row {unknown_rows[0]!r} in study {study_name!r}; valid rows: "
             + ", ".join(rows_of_study)
         )
-    (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
-    (out / OPTIONS_FILE).write_text(json.dumps(options, indent=2) + "\n")
     table = EpisodeTable(out / "episodes.csv")
     rerun_keys = {task.key for task in all_tasks if task.row in rerun_rows}
     tasks = [t for t in all_tasks if t.key in rerun_keys or t.key not in table.done_keys]
+    if not tasks and (out / "summary.json").is_file():
+        # Nothing new: a finished study (the shipped results/ too) stays byte for byte.
+        saved = json.loads((out / "summary.json").read_text())
+        return saved | {"episodes_run_this_run": 0, "unchanged": True, "out": str(out)}
+    (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
+    options_text = json.dumps(options, indent=2) + "\n"
+    if not (out / OPTIONS_FILE).is_file() or (out / OPTIONS_FILE).read_text() != options_text:
+        atomic_write_text(out / OPTIONS_FILE, options_text)
     _check_controllers({task.controller for task in tasks})  # before anything is removed
     if rerun_keys:
         table.remove(rerun_keys)
@@ -125,8 +169,8 @@ def evaluate(
             else f"All {len(all_tasks)} episodes were in `episodes.csv` already; none ran now.\n"
         )
     )
-    (out / "report.md").write_text(report)
-    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    atomic_write_text(out / "report.md", report)
+    atomic_write_text(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
     return summary | {"out": str(out)}
 
 
@@ -277,10 +321,12 @@ def main(argv: list[str] | None = None) -> int:
             ray_address=args.executor.partition(":")[2] or None,
             rerun_rows=args.rerun,
         )
-    except (EvaluationError, ScenarioError, ControllerError) as error:
+    except (EvaluationError, ScenarioError, ControllerError, OutputError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return interrupted("the episodes done are in episodes.csv; the same command runs the rest")
     print((Path(summary["out"]) / "report.md").read_text())
+    if summary.get("unchanged"):
+        print(f"nothing new ran: {summary['out']} is left as it was", file=sys.stderr)
     return 0
