@@ -14,6 +14,7 @@ def test_every_scenario_has_a_rendered_diagram():
     assert sorted(p.stem for p in DIAGRAMS.glob("*.svg")) == sorted(scenario_names())
 
 
+@pytest.mark.needs_tool("graphviz")
 @pytest.mark.parametrize("name", ["default", "sequence"])
 def test_diagram_shows_the_scenarios_blocks(name):
     svg = render_scenario_svg(name).decode()
@@ -31,6 +32,7 @@ def _graph_content(svg: str) -> tuple[list[str], int]:
     return sorted(re.findall(r"<text[^>]*>([^<]*)</text>", svg)), svg.count('class="edge"')
 
 
+@pytest.mark.needs_tool("graphviz")
 @pytest.mark.parametrize("name", sorted(scenario_names()))
 def test_the_shipped_svg_is_what_render_diagrams_draws_now(name):
     shipped = (DIAGRAMS / f"{name}.svg").read_text()

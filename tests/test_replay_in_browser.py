@@ -1,7 +1,6 @@
 """A saved Meshcat replay, opened in a real browser (headless Chromium), draws the robot
 and plays: what a user sees when they open the HTML file `simulate` writes."""
 
-import os
 import shutil
 import subprocess
 import sys
@@ -27,10 +26,7 @@ CHROMIUM_FLAGS = (
     "--window-size=640,480",
 )
 
-pytestmark = pytest.mark.skipif(
-    CHROMIUM is None and not os.environ.get("CI"),
-    reason="no chromium (.ci/run installs Debian's chromium)",
-)
+pytestmark = pytest.mark.needs_tool("chromium")
 
 
 def _screenshot(page, out_dir, played_ms: int) -> np.ndarray:
@@ -59,7 +55,6 @@ def _robot_pixels(image: np.ndarray) -> np.ndarray:
 
 
 def test_a_saved_replay_draws_the_robot_and_plays_in_chromium(tmp_path):
-    assert CHROMIUM is not None, "CI must install chromium"
     page = tmp_path / "replay.html"
     subprocess.run(
         [
