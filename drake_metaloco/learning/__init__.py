@@ -1,16 +1,15 @@
 """Model-based RL for the SpotMicro in plain torch and numpy; nothing here knows Drake.
 
-- ``sampling``: smooth, bounded action sequences (paper III-A2);
-- ``reward``: the per-step walking reward and fall test on predicted states;
-- ``forward_model``: the MLP forward model with frozen z-score normalisation, its file
-  format and its training;
+- ``models``: the MLP forward model (``forward_model``), the meta-trained model with one
+  latent per condition (``meta_model``) and their one file format (``file_format``);
+- ``planning``: smooth, bounded action sequences (``sampling``, paper III-A2), coloured
+  noise, the walking reward and fall test (``reward``), the random-shooting, CEM, MPPI
+  (``planners``) and iCEM (``icem``) planners, and ``MpcConfig`` (``mpc_config``);
+- ``meta``: Reptile with one latent per condition (``reptile``, Algorithm 3), its tasks
+  and inner optimiser, and the online adaptation from the last K transitions
+  (``adaptation``, Algorithm 4);
 - ``dataset``: transitions stored per episode with a held-out split by episode;
-- ``planner``: batched roll-outs and the random-shooting, CEM and MPPI planners;
-- ``agent``: MPC settings (``MpcConfig``) to a planner;
-- ``reptile``: meta-training with one latent per condition (Algorithm 3);
-- ``adaptation``: online meta-adaptation from the last K transitions (Algorithm 4).
-
-The planner's speed against bare forward passes: ``benchmarks/planner_speed.py``.
+- ``mirror``: the left-right mirror image of a transition.
 """
 
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset

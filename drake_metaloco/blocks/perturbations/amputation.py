@@ -74,7 +74,8 @@ class Amputation(LeafSystem):
         - amputated
 
     Args:
-        plant, scene_graph: the SpotMicro plant and its SceneGraph.
+        plant: the SpotMicro plant.
+        scene_graph: its SceneGraph.
         leg: one of `robot.LEG_NAMES`.
         start_s: when the part is gone (0 for a robot that starts on three legs).
         random_start_s: if given, (low, high): the loss time is drawn by seed instead.

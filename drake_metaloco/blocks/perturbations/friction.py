@@ -51,8 +51,10 @@ class FrictionSchedule(LeafSystem):
         name: FrictionSchedule
 
     Args:
-        plant, scene_graph: the plant and its SceneGraph, in the same diagram.
-        times_s, values: knots of the piecewise-linear schedule of μ (≥ 0).
+        plant: the plant.
+        scene_graph: its SceneGraph, in the same diagram.
+        times_s: the knots' times of the piecewise-linear schedule of μ.
+        values: μ at those times (≥ 0).
     """
 
     def __init__(

@@ -51,7 +51,8 @@ class MotorFault(LeafSystem):
         plant: the SpotMicro plant.
         joint_name: one of `robot.JOINT_NAMES`.
         angle_rad: the blocked angle, inside the joint's limits, or None.
-        start_s, end_s: when the motor is blocked.
+        start_s: when the motor is blocked.
+        end_s: when it is free again.
     """
 
     def __init__(
