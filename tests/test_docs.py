@@ -31,8 +31,9 @@ def test_the_documentation_site_builds_with_warnings_as_errors(tmp_path):
     assert first_row.split("|")[2].strip() in (site / "index.html").read_text()
 
 
-def test_the_build_your_own_diagram_page_runs_as_written():
-    page = (ROOT / "docs" / "build-your-own-diagram.md").read_text()
+@pytest.mark.parametrize("page", ["docs/build-your-own-diagram.md", "README.md"])
+def test_the_python_examples_run_as_written(page):
+    page = (ROOT / page).read_text()
     blocks = re.findall(r"```python\n(.*?)```", page, flags=re.DOTALL)
     assert blocks, "the page has no Python example"
     for code in blocks:
@@ -40,3 +41,10 @@ def test_the_build_your_own_diagram_page_runs_as_written():
             [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT
         )
         assert result.returncode == 0, result.stderr[-3000:]
+
+
+def test_the_front_page_is_short_and_links_only_to_what_exists():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 200
+    targets = re.findall(r"\]\((?!https?://)([^)#]+)\)", readme)
+    assert targets and all((ROOT / target).exists() for target in targets), targets
