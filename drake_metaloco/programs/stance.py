@@ -1,8 +1,8 @@
 """Nominal stances for three legs, derived from the plant's kinematics.
 
-With the feet under the hips (`robot.NOMINAL_LEG_POSE`) the centre of mass is ~14 mm
-inside the support triangle when a front lower leg is missing and ~14 mm *outside* it
-when a rear one is (`../shared/docs/drake-notes.md`). A three-legged stance is found here
+With the feet under the hips (`robot.NOMINAL_LEG_POSE`) the centre of mass lies inside
+the support triangle when a front lower leg is missing and *outside* it when a rear one
+is (`python -m drake_metaloco.stance` prints both margins). A three-legged stance is found here
 by a small optimisation over the 12 joint angles, with the base level at a given height:
 maximise the distance of the centre of mass (projected on the ground) from the nearest
 edge of the triangle of the three remaining feet, every remaining foot on the ground.

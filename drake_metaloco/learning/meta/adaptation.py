@@ -10,7 +10,7 @@ where L_i is the z-scored-delta MSE (mean over rows and state entries). The auth
 code used exp(−sum over state entries / rows), i.e. temperature = 1 / state_dim here; the
 argmax, which is what selects the condition, does not depend on the temperature.
 
-Defaults follow the authors' online adaptation (docs/reference-values.md §2): 5 epochs of
+Defaults follow the authors' online adaptation (their code's settings): 5 epochs of
 Adam at lr 1e-3 with minibatch 32 on K = 5 rows is 5 full-batch Adam steps.
 
 Speed: there is no module copy per call. The working weights and the Adam moments are

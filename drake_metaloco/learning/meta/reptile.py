@@ -7,7 +7,7 @@ optimiser steps on minibatches of D_i updating θ and C_i, then moves θ* a deca
 towards θ: θ* ← θ* + (1 − n/N_outer)·β·(θ − θ*). C_i keeps its inner-loop value (it belongs
 to condition i; the outer step only averages the shared weights).
 
-Where the paper, its text and the authors' code differ (docs/reference-values.md), the
+Where the paper's Algorithm 3, its text and the authors' code differ, the
 choices are ``ReptileConfig``'s fields (documented there): the inner optimiser (SGD at 0.1
 on the *mean* squared error is the authors' SGD at 1e-4 on their *summed* one; Adam at
 ~1e-3 is insensitive to the loss scale), one inner step on 500 rows, minibatches drawn
@@ -60,7 +60,7 @@ ProgressCallback = Callable[[int, Mapping[str, Any]], None]
 
 @dataclass(frozen=True)
 class ReptileConfig:
-    """Hyperparameters of Algorithm 3; defaults are the authors' (reference-values.md §2),
+    """Hyperparameters of Algorithm 3; defaults are the authors' (their code's settings),
     with the learning rate converted to the mean loss (module docstring).
 
     ``latent_learning_rate`` (None: ``inner_learning_rate``) lets the latent move faster

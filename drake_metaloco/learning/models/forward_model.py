@@ -2,7 +2,7 @@
 
 A ReLU MLP maps the z-scored state and action (and, for meta-learning, a condition latent
 vector) to the z-scored state change. Z-scoring matters here: raw deltas differ by ~1000x
-in scale between joint angles and base height (docs/drake-notes.md), and an unscaled MSE
+in scale between joint angles and base height, and an unscaled MSE
 would ignore the small ones.
 
 The normalisation statistics are buffers saved with the weights and are frozen once

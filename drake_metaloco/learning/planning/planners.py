@@ -9,7 +9,7 @@ it. The planners are:
   the first action of the best;
 - ``CrossEntropyPlanner``: CEM - refit a Gaussian to the elite sequences a few times,
   warm-started from the previous step's plan; what walked best in the prototype
-  (docs/drake-notes.md: 4 x 250, 10 % elites, std floor 0.05);
+  (4 x 250, 10 % elites, std floor 0.05);
 - ``MPPIPlanner``: a softmax-of-returns weighted mean, also warm-started;
 - ``ICEMPlanner``: iCEM - CEM with coloured noise, a decaying population and elites
   carried over, for the same walking at a fraction of CEM's model rows.

@@ -6,7 +6,7 @@ The authors' code rewards each predicted state with
 
 with all weights 1. Here every term is w * exp(-((x - target) / scale)^2) with its own
 weight and scale. The defaults are the authors' except two changes measured on this
-project's prototype (docs/drake-notes.md, "What learning to walk took"):
+project's prototype:
 
 - roll and pitch weigh 3: with weight 1, exp(-pitch^2) barely penalises 0.3 rad and
   random shooting learned to lunge forward and fall;
