@@ -190,6 +190,40 @@ def meta_train(
         prepare_task(model, train, test, device)
         for train, test in zip(train_arrays, heldout_arrays, strict=True)
     ]
+    output_shift, output_scale = _condition_units(tasks, config)
+    latents = torch.randn(len(tasks), config.latent_dim, generator=generator, device=device).mul_(
+        config.latent_init_std
+    )
+    history = _outer_loop(model, latents, tasks, config, generator, names, progress)
+    trained = _Trained(model, latents, tasks, config, generator, names)
+    fits = _fits_after_outer_loop(trained)  # before the evaluation: it reports the fitted θ*
+    evaluation = _evaluate(trained) | fits
+    metadata = {
+        "meta_training": {
+            "config": asdict(config),
+            "conditions": list(names),
+            "train_transitions": [int(task.inputs.shape[0]) for task in tasks],
+            "loss_history": history,
+            "log_every": config.log_every,
+            **evaluation,
+        }
+    }
+    return MetaModel(
+        model,
+        latents.detach(),
+        names,
+        metadata,
+        output_shift=output_shift,
+        output_scale=output_scale,
+    )
+
+
+def _condition_units(
+    tasks: Sequence[ConditionTask], config: ReptileConfig
+) -> tuple[Tensor | None, Tensor | None]:
+    """Puts each condition's targets in its own output normalisation (with
+    ``condition_outputs``; returns the shifts and scales) and its loss in its own units
+    (with ``loss_units: condition``)."""
     output_shift = output_scale = None
     if config.condition_outputs:
         shifts, scales = [], []
@@ -203,18 +237,47 @@ def meta_train(
     if config.loss_units == "condition":
         for task in tasks:
             task.loss_weights = condition_loss_weights(task.targets)
+    return output_shift, output_scale
 
+
+def _inner_loop(
+    working: list[Tensor],
+    latent: Tensor,
+    optimizer: InnerOptimizer,
+    task: ConditionTask,
+    config: ReptileConfig,
+    generator: torch.Generator,
+) -> Tensor:
+    """``config.inner_steps`` steps of the inner optimiser on ``task``'s minibatches, from
+    the working weights and latent as they are; returns the summed loss."""
+    loss_sum = torch.zeros((), device=latent.device)
+    for _ in range(config.inner_steps):
+        inputs, targets = minibatch(task, config.inner_batch_size, generator)
+        prediction = normalized_mlp(working, with_latent(inputs, latent))
+        loss = task_loss(prediction, targets, task.loss_weights)
+        optimizer.step(torch.autograd.grad(loss, optimizer.parameters))
+        loss_sum += loss.detach()
+    return loss_sum
+
+
+def _outer_loop(
+    model: ForwardModel,
+    latents: Tensor,
+    tasks: Sequence[ConditionTask],
+    config: ReptileConfig,
+    generator: torch.Generator,
+    names: Sequence[str],
+    progress: ProgressCallback | None,
+) -> dict[str, list[float]]:
+    """Reptile's outer loop, the conditions in turn: θ* (the model's weights) and the
+    latents are updated in place. Returns each condition's mean inner loss per log period."""
     meta_weights = [parameter.detach() for parameter in model.parameters()]
     working = [weight.clone().requires_grad_(True) for weight in meta_weights]
-    latents = torch.randn(len(tasks), config.latent_dim, generator=generator, device=device).mul_(
-        config.latent_init_std
-    )
-    latent = torch.zeros(config.latent_dim, device=device, requires_grad=True)
+    latent = torch.zeros(config.latent_dim, device=latents.device, requires_grad=True)
     optimizer = InnerOptimizer(
         config.inner_optimizer,
         [(working, config.inner_learning_rate), ([latent], config.latent_rate)],
     )
-    trainable = optimizer.parameters
 
     history: dict[str, list[float]] = {name: [] for name in names}
     running = [0.0] * len(tasks)
@@ -227,13 +290,7 @@ def meta_train(
             torch._foreach_copy_(working, meta_weights)
             latent.copy_(latents[index])
         optimizer.reset()
-        loss_sum = torch.zeros((), device=device)
-        for _ in range(config.inner_steps):
-            inputs, targets = minibatch(task, config.inner_batch_size, generator)
-            prediction = normalized_mlp(working, with_latent(inputs, latent))
-            loss = task_loss(prediction, targets, task.loss_weights)
-            optimizer.step(torch.autograd.grad(loss, trainable))
-            loss_sum += loss.detach()
+        loss_sum = _inner_loop(working, latent, optimizer, task, config, generator)
         step = meta_step_size(iteration, config)
         with torch.no_grad():
             torch._foreach_lerp_(meta_weights, working, step)
@@ -261,8 +318,13 @@ def meta_train(
             running = [0.0] * len(tasks)
             counts = [0] * len(tasks)
     model.eval()
+    return history
 
-    trained = _Trained(model, latents, tasks, config, generator, names)
+
+def _fits_after_outer_loop(trained: _Trained) -> dict[str, dict[str, dict[str, float]]]:
+    """The optional phases after the outer loop: the joint fit of θ* and the latents, then
+    the latents' fit to the frozen θ*; each one's held-out losses before and after."""
+    config, tasks = trained.config, trained.tasks
     fits = {}
     for key, steps, learning_rate, fit_weights in (
         ("joint_fit", config.joint_fit_steps, config.joint_fit_learning_rate, True),
@@ -277,26 +339,7 @@ def meta_train(
             fits[key] = _fit_after_outer_loop(
                 trained, steps=steps, learning_rate=learning_rate, fit_weights=fit_weights
             )
-    evaluation = _evaluate(trained) | fits
-    settings = asdict(config)
-    metadata = {
-        "meta_training": {
-            "config": settings,
-            "conditions": list(names),
-            "train_transitions": [int(task.inputs.shape[0]) for task in tasks],
-            "loss_history": history,
-            "log_every": config.log_every,
-            **evaluation,
-        }
-    }
-    return MetaModel(
-        model,
-        latents.detach(),
-        names,
-        metadata,
-        output_shift=output_shift,
-        output_scale=output_scale,
-    )
+    return fits
 
 
 def _initial_model(
@@ -408,11 +451,7 @@ def _evaluate(trained: _Trained) -> dict[str, dict[str, float]]:
         )
         with torch.no_grad():
             torch._foreach_copy_(working, meta_weights)
-        for _ in range(config.inner_steps):
-            inputs, targets = minibatch(task, config.inner_batch_size, generator)
-            prediction = normalized_mlp(working, with_latent(inputs, latent))
-            loss = task_loss(prediction, targets, task.loss_weights)
-            optimizer.step(torch.autograd.grad(loss, optimizer.parameters))
+        _inner_loop(working, latent, optimizer, task, config, generator)
         result["heldout_loss_adapted"][name] = mean_loss(
             working, latent, task.heldout_inputs, task.heldout_targets
         )
