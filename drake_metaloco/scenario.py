@@ -160,11 +160,21 @@ def check_seed(seed: int) -> int:
     return seed
 
 
+def check_duration(duration_s: float, name: str = "duration_s") -> float:
+    """Raises ScenarioError unless 0 < duration_s <= MAX_DURATION_S: one bound for a
+    scenario's duration_s and every program's --duration."""
+    if isinstance(duration_s, bool) or not isinstance(duration_s, int | float):
+        raise ScenarioError(f"{name} must be a number of seconds, got {duration_s!r}")
+    if not 0 < duration_s <= MAX_DURATION_S:  # NaN too
+        raise ScenarioError(
+            f"{name} must be positive and at most {MAX_DURATION_S:g} s, got {duration_s}"
+        )
+    return duration_s
+
+
 def validate_scenario(scenario: Scenario) -> None:
     """Raises ScenarioError naming the first impossible value and its valid range."""
-    if not scenario.duration_s > 0:
-        raise ScenarioError(f"duration_s must be positive, got {scenario.duration_s}")
-    _check(scenario.duration_s, "duration_s", 0.0, MAX_DURATION_S)
+    check_duration(scenario.duration_s)
     if not scenario.plant_config.time_step > 0:
         raise ScenarioError("plant_config.time_step must be positive (the plant is discrete)")
     _check(scenario.plant_config.time_step, "plant_config.time_step", 0.0, MAX_TIME_STEP_S)

@@ -40,6 +40,7 @@ from drake_metaloco.programs.artifacts import (
 from drake_metaloco.scenario import (
     Scenario,
     ScenarioError,
+    check_duration,
     check_seed,
     load_scenario,
     scenario_descriptions,
@@ -112,8 +113,8 @@ def run(
     `condition_series_path` (CSV), whose path the metrics then give. `progress` shows
     the simulated seconds on stderr as they go (the command does on a terminal).
     """
-    if duration_s is not None and not duration_s > 0:
-        raise ScenarioError(f"--duration must be positive, got {duration_s}")
+    if duration_s is not None:
+        check_duration(duration_s, "--duration")
     controller_system = make_controller(controller)
     meshcat = shared_meshcat() if replay_path is not None else None
     if meshcat is not None:
@@ -229,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         set_torch_threads(args.threads)
         check_seed(args.seed)
+        if args.duration is not None:
+            check_duration(args.duration, "--duration")
         scenario = load_scenario(
             args.scenario, filename=args.scenario_file, text=args.scenario_text
         )

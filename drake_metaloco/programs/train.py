@@ -29,7 +29,7 @@ import torch
 from tqdm import tqdm
 
 from drake_metaloco import robot
-from drake_metaloco.blocks.controllers import set_torch_threads
+from drake_metaloco.blocks.controllers import ControllerError, set_torch_threads
 from drake_metaloco.blocks.controllers.mpc import (
     EXPERT_CONFIG_FILE,
     EXPERT_MODEL_FILE,
@@ -428,12 +428,12 @@ def recipe_for(recipe: Path | None, overrides: list[str], out: Path) -> tuple[Tr
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    set_torch_threads(args.threads)
     try:
+        set_torch_threads(args.threads)
         check_out(args.out)  # before the recipe is resolved (a stance is optimised)
         config, resume = recipe_for(args.recipe, args.set, args.out)
         trainer = train(config, args.out, resume=resume)
-    except (TrainingError, ScenarioError, RecipeError, OutputError) as error:
+    except (TrainingError, ScenarioError, RecipeError, OutputError, ControllerError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal, get_args
 
 from drake_metaloco import robot
 from drake_metaloco.blocks.observation import REWARD_INDICES
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
 from drake_metaloco.learning.planning.reward import WalkingReward
-from drake_metaloco.programs.recipes import build, check_fields
-from drake_metaloco.scenario import load_scenario
+from drake_metaloco.programs.recipes import build, check_fields, check_range
+from drake_metaloco.scenario import MAX_SEED, ScenarioError, check_duration, load_scenario
 
 PLANNER_BUDGETS = {  # RS, CEM, MPPI at equal model evaluations per step: 10 000 rows
     "cem": {"population": 250, "iterations": 4, "horizon": 10},
@@ -26,7 +26,11 @@ class TrainingError(ValueError):
 
 
 DEFAULT_EPISODES = 80
-THREE_LEG_STANCES = ("none", "always", "after-loss")
+MAX_EPISODES = 100_000
+#: Episode seeds are seed * 100 000 + episode, within a scenario's seed range.
+MAX_TRAINING_SEED = (MAX_SEED - 2 * MAX_EPISODES) // 100_000
+ThreeLegStance = Literal["none", "always", "after-loss"]
+THREE_LEG_STANCES = get_args(ThreeLegStance)
 
 
 @dataclasses.dataclass
@@ -51,11 +55,20 @@ class TrainingConfig:
     # condition's amputated lower leg (`python -m drake_metaloco.stance`): always, or
     # after-loss (the nominal pose until the leg is lost, told by the amputation block).
     # `resolved()` writes the angles into `mpc`.
-    three_leg_stance: str = "none"
+    three_leg_stance: ThreeLegStance = "none"
 
     def __post_init__(self) -> None:
-        if self.episodes < 0 or self.random_episodes < 1:
-            raise TrainingError("need episodes >= 0 and random_episodes >= 1")
+        check_range(self.episodes, "episodes", 0, MAX_EPISODES)
+        check_range(self.random_episodes, "random_episodes", 1, MAX_EPISODES)
+        check_range(self.seed, "seed", 0, MAX_TRAINING_SEED)
+        check_range(self.epochs_per_episode, "epochs_per_episode", 1, 10_000)
+        check_range(self.batch_size, "batch_size", 1, 1_000_000)
+        check_range(self.learning_rate, "learning_rate", 0.0, 1.0, above_low=True)
+        check_range(self.heldout_fraction, "heldout_fraction", 0.0, 0.9)
+        try:
+            check_duration(self.episode_duration_s, "episode_duration_s")
+        except ScenarioError as error:
+            raise TrainingError(str(error)) from None
         if self.init_data and self.init_from is None:
             raise TrainingError("init_data needs init_from")
         if self.three_leg_stance not in THREE_LEG_STANCES:

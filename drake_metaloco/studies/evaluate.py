@@ -32,7 +32,7 @@ from drake_metaloco.programs.artifacts import (
     output_lock,
     refuse_finished,
 )
-from drake_metaloco.scenario import ScenarioError
+from drake_metaloco.scenario import ScenarioError, check_duration
 from drake_metaloco.studies.registry import STUDIES, get_study
 from drake_metaloco.studies.runner import (
     SERIES_DIR,
@@ -73,8 +73,8 @@ def evaluate(
     if not 0 <= seed <= 1_000_000:  # the study's seeds are seed * 1000 + 10 000 + episode
         raise EvaluationError(f"--seed must be in [0, 1000000], got {seed}")
     check_executor(executor)
-    if duration_s is not None and not duration_s > 0:
-        raise EvaluationError(f"--duration must be positive, got {duration_s}")
+    if duration_s is not None:
+        check_duration(duration_s, "--duration")  # a scenario's bounds
     options = {"study": study_name, "episodes": episodes, "seed": seed, "duration_s": duration_s}
     out = out or default_output(study_name, episodes, seed, duration_s, study.default_episodes)
     check_output_folder(out)

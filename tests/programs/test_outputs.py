@@ -41,21 +41,22 @@ def _digests(folders) -> dict[str, str]:
     }
 
 
+def _git_status() -> str:
+    """What git sees changed in the shipped folders (empty outside a checkout)."""
+    folders = [str(folder) for folder in SHIPPED]
+    status = subprocess.run(
+        ["git", "status", "--porcelain", "--", *folders], cwd=ROOT, capture_output=True, text=True
+    )
+    return status.stdout
+
+
 class _WouldRunError(Exception):
     """Raised where a study would run episodes: missing ones may legitimately run."""
 
 
-def _refused(capsys, program, argv) -> str:
-    """The one line `program.main(argv)` refuses with (exit 2, no traceback)."""
-    assert program.main([str(arg) for arg in argv]) == 2, argv
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), (argv, lines)
-    return lines[0]
-
-
-def test_no_command_pointed_at_a_shipped_folder_changes_it(monkeypatch, capsys):
+def test_no_command_pointed_at_a_shipped_folder_changes_it(monkeypatch, capsys, refused):
     assert len(SHIPPED) >= 10, SHIPPED
-    before = _digests(SHIPPED)
+    before, status_before = _digests(SHIPPED), _git_status()
     monkeypatch.chdir(ROOT)  # results/STUDY is the default --out from the repository root
 
     def no_episodes(tasks, **options):
@@ -66,21 +67,21 @@ def test_no_command_pointed_at_a_shipped_folder_changes_it(monkeypatch, capsys):
     for folder in SHIPPED:
         recipe = ["--recipe", folder / "recipe.yaml"] if (folder / "recipe.yaml").is_file() else []
         is_study = (folder / "study.json").is_file()
-        assert str(folder) in _refused(capsys, train, ["--out", folder])
+        assert str(folder) in refused(train, ["--out", folder])
         if (folder / "expert.json").is_file():
-            line = _refused(capsys, train, [*recipe, "--out", folder])
+            line = refused(train, [*recipe, "--out", folder])
             assert "no resumable run" in line and "init_from" in line
-        line = _refused(capsys, meta_train, ["--set", "experts=[a]", "--out", folder])
+        line = refused(meta_train, ["--set", "experts=[a]", "--out", folder])
         assert str(folder) in line
         if (folder / "meta.json").is_file():
-            assert "choose a new --out" in _refused(capsys, meta_train, [*recipe, "--out", folder])
+            assert "choose a new --out" in refused(meta_train, [*recipe, "--out", folder])
         if not is_study:
-            line = _refused(capsys, evaluate, ["--study", "expert", "--out", folder])
+            line = refused(evaluate, ["--study", "expert", "--out", folder])
             assert f"{folder} holds a finished model" in line
             continue
         options = json.loads((folder / "study.json").read_text())
         other = "expert" if options["study"] != "expert" else "planners"
-        assert "other options" in _refused(capsys, evaluate, ["--study", other, "--out", folder])
+        assert "other options" in refused(evaluate, ["--study", other, "--out", folder])
         # The same study with its own options continues it: with nothing to run, nothing
         # is written (the shipped summary once went from 60 episodes to 0).
         argv = ["--study", options["study"], "--episodes", str(options["episodes"])]
@@ -95,34 +96,28 @@ def test_no_command_pointed_at_a_shipped_folder_changes_it(monkeypatch, capsys):
         except _WouldRunError:
             print(f"{folder}: episodes missing", file=sys.__stderr__)
     assert _digests(SHIPPED) == before
-    status = subprocess.run(
-        ["git", "status", "--porcelain", "--", *map(str, SHIPPED)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert status.returncode != 0 or not status.stdout.strip(), status.stdout
+    assert _git_status() == status_before
 
 
-def test_a_finished_model_of_ones_own_is_refused_too_and_a_resumable_run_is_not(tmp_path, capsys):
+def test_a_finished_model_of_ones_own_is_refused_too_and_a_resumable_run_is_not(tmp_path, refused):
     expert = tmp_path / "expert"
     expert.mkdir()
     (expert / "expert.json").write_text("{}")
-    line = _refused(capsys, train, ["--out", expert])
+    line = refused(train, ["--out", expert])
     assert f"{expert} holds a finished model (expert.json)" in line
     assert f"--set init_from={expert}" in line
-    _refused(capsys, meta_train, ["--set", "experts=[default]", "--out", expert])
+    refused(meta_train, ["--set", "experts=[default]", "--out", expert])
     # A checkpoint makes it a run of the train command: continued, not refused as finished.
     (expert / "checkpoint.pt").write_bytes(b"not a checkpoint")
     (expert / "recipe.yaml").write_text("condition: default\n")
-    assert "cannot read checkpoint" in _refused(capsys, train, ["--out", expert])
+    assert "cannot read checkpoint" in refused(train, ["--out", expert])
     study = tmp_path / "study"
     study.mkdir()
     (study / "summary.json").write_text("{}")
-    assert "holds a finished study" in _refused(capsys, train, ["--out", study])
+    assert "holds a finished study" in refused(train, ["--out", study])
 
 
-def test_an_out_that_is_a_file_or_below_one_is_refused(tmp_path, capsys):
+def test_an_out_that_is_a_file_or_below_one_is_refused(tmp_path, refused):
     file = tmp_path / "file"
     file.write_text("mine")
     for program, argv in (
@@ -130,8 +125,8 @@ def test_an_out_that_is_a_file_or_below_one_is_refused(tmp_path, capsys):
         (meta_train, ["--set", "experts=[default]"]),
         (evaluate, ["--study", "expert"]),
     ):
-        assert "is a file, not a folder" in _refused(capsys, program, [*argv, "--out", file])
-        line = _refused(capsys, program, [*argv, "--out", file / "below"])
+        assert "is a file, not a folder" in refused(program, [*argv, "--out", file])
+        line = refused(program, [*argv, "--out", file / "below"])
         assert f"its folder {file} is a file" in line
     assert file.read_text() == "mine"
 
@@ -190,15 +185,15 @@ def test_a_directory_or_a_file_as_folder_is_refused_before_any_work(tmp_path):
     assert file.read_text() == "mine"
 
 
-def test_simulate_refuses_bad_outputs_at_start_and_reports_a_failed_write(tmp_path, capsys):
+def test_simulate_refuses_bad_outputs_at_start_and_reports_a_failed_write(tmp_path, refused):
     file = tmp_path / "file"
     file.write_text("mine")
     quick = ["--controller", "stand", "--duration", "0.02"]
     for argv in (["--output", tmp_path], ["--no-replay", "--metrics-json", file / "m.json"]):
-        line = _refused(capsys, simulate, [*quick, *argv])
+        line = refused(simulate, [*quick, *argv])
         assert "cannot write" in line and str(argv[-1]) in line
     full = _device(tmp_path, "full", 7)
-    line = _refused(capsys, simulate, [*quick, "--no-replay", "--metrics-json", full])
+    line = refused(simulate, [*quick, "--no-replay", "--metrics-json", full])
     assert f"cannot write {full}: No space left on device" in line
     assert stat.S_ISCHR(os.stat(full).st_mode)
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
@@ -217,7 +212,7 @@ with output_lock(Path(sys.argv[1])):
 
 
 def test_a_second_writer_is_refused_naming_the_holder_and_a_killed_one_leaves_no_lock(
-    tmp_path, capsys
+    tmp_path, refused
 ):
     out = tmp_path / "out"
     holder = subprocess.Popen(
@@ -230,7 +225,7 @@ def test_a_second_writer_is_refused_naming_the_holder_and_a_killed_one_leaves_no
             (meta_train, ["--set", "experts=[default]"]),
             (evaluate, ["--study", "expert", "--episodes", "1"]),
         ):
-            line = _refused(capsys, program, [*argv, "--out", out])
+            line = refused(program, [*argv, "--out", out])
             assert f"{out} is being written by process {holder.pid}" in line
     finally:
         holder.send_signal(signal.SIGKILL)
@@ -241,7 +236,7 @@ def test_a_second_writer_is_refused_naming_the_holder_and_a_killed_one_leaves_no
     assert not (out / ".writer.lock").exists()
 
 
-def test_a_killed_writer_does_not_stop_the_next_run(tmp_path, capsys):
+def test_a_killed_writer_does_not_stop_the_next_run(tmp_path):
     out = tmp_path / "out"
     holder = subprocess.Popen(
         [sys.executable, "-c", HOLD, str(out)], stdout=subprocess.PIPE, text=True

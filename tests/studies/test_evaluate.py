@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from drake_metaloco.scenario import ScenarioError
 from drake_metaloco.studies.evaluate import evaluate
 from drake_metaloco.studies.registry import STUDIES
 from drake_metaloco.studies.runner import EvaluationError
@@ -37,12 +38,15 @@ def test_a_study_writes_its_report_and_skips_done_episodes(tmp_path, velocity_st
     [
         ({"episodes": 0}, "need --episodes >= 1"),
         ({"seed": -1}, "--seed must be in"),
-        ({"duration_s": 0.0}, "--duration must be positive"),
+        ({"duration_s": 0.0}, "--duration must be positive and at most 3600 s, got 0.0"),
+        ({"duration_s": 1e9}, "--duration must be positive and at most 3600 s, got 1000000000.0"),
+        ({"duration_s": float("inf")}, "at most 3600 s, got inf"),
+        ({"duration_s": float("nan")}, "at most 3600 s, got nan"),
         ({"executor": "dask"}, "unknown executor"),
     ],
 )
 def test_bad_arguments_are_refused_before_anything_is_written(tmp_path, options, message):
-    with pytest.raises(EvaluationError, match=message):
+    with pytest.raises((EvaluationError, ScenarioError), match=message):
         evaluate("expert", out=tmp_path / "out", **options)
     assert not (tmp_path / "out").exists()
 
