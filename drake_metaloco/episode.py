@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import numpy as np
+import torch
 from pydrake.geometry import Meshcat, MeshcatAnimation
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context
 
 from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
@@ -70,7 +73,7 @@ class EpisodeRunner:
         self.systems = systems
         self._simulator = Simulator(systems.diagram)
         self._default_context = systems.diagram.CreateDefaultContext()
-        base = systems.plant.GetBodyByName("base")
+        base = systems.plant.GetBodyByName(robot.BASE_BODY_NAME)
         self._base_position = slice(
             base.floating_positions_start() + 4, base.floating_positions_start() + 7
         )
@@ -89,7 +92,7 @@ class EpisodeRunner:
         seed: int = 0,
         stop_on_fall: bool = True,
         record: bool = False,
-        step_callback=None,
+        step_callback: Callable[[int, Context], None] | None = None,
     ) -> EpisodeLog:
         """Simulates from the nominal stance for `duration_s`, or until a fall, where the
         authors' code ends an episode too (unless `stop_on_fall` is False).
@@ -97,11 +100,37 @@ class EpisodeRunner:
         `step_callback(step, root_context)` is called at every control boundary, after
         the context perturbations (e.g. to collect controller diagnostics).
         """
+        recording = record and self.systems.visualizer is not None
+        self._reset(seed, recording)
+        trace = _Trace()
+        start = time.perf_counter()
+        self._step_through(trace, duration_s, stop_on_fall, step_callback)
+        wall_time_s = time.perf_counter() - start
+        controller_context = self.systems.controller.GetMyContextFromRoot(
+            self._simulator.get_context()
+        )
+        diagnostics = getattr(self.systems.controller, "Diagnostics", None)
+        extras = diagnostics(controller_context) if diagnostics is not None else {}
+        if recording:
+            self._publish_recording(trace)
+        return EpisodeLog(
+            times_s=np.asarray(trace.times),
+            observations=np.asarray(trace.observations),
+            actions=np.asarray(trace.actions).reshape(-1, robot.NUM_JOINTS),
+            commands=np.asarray(trace.commands),
+            base_positions=np.asarray(trace.positions),
+            fell_at_s=trace.fell_at_s,
+            wall_time_s=wall_time_s,
+            extras=extras,
+            diverged_at_s=trace.diverged_at_s,
+        )
+
+    def _reset(self, seed: int, recording: bool) -> None:
         systems = self.systems
         context = self._simulator.get_mutable_context()
         context.SetTimeStateAndParametersFrom(self._default_context)
         systems.SetSeed(context, seed)
-        if record and systems.visualizer is not None:
+        if recording:
             systems.visualizer.DeleteRecording()
             systems.visualizer.StartRecording(False)
         # Visible from t = 0 in the recording, until an amputation hides a part.
@@ -110,82 +139,105 @@ class EpisodeRunner:
                 perturbation.ShowInMeshcat()
         self._simulator.Initialize()
 
-        num_steps = int(round(duration_s / CONTROL_PERIOD_S))
+    def _step_through(
+        self,
+        trace: _Trace,
+        duration_s: float,
+        stop_on_fall: bool,
+        step_callback: Callable[[int, Context], None] | None,
+    ) -> None:
+        """The 50 Hz loop: perturb, log, advance, until the end, a fall or a divergence."""
+        systems = self.systems
+        context = self._simulator.get_mutable_context()
         plant_context = systems.plant.GetMyContextFromRoot(context)
         observation_port = systems.observation.get_output_port()
-        action_port = systems.controller.GetOutputPort("desired_joint_positions")
-        command_port = systems.command.get_output_port()
         observation_context = systems.observation.GetMyContextFromRoot(context)
+        action_port = systems.controller.GetOutputPort("desired_joint_positions")
         controller_context = systems.controller.GetMyContextFromRoot(context)
+        command_port = systems.command.get_output_port()
         command_context = systems.command.GetMyContextFromRoot(context)
-
-        times, observations, actions, commands, positions = [], [], [], [], []
-
-        def is_sound() -> bool:
-            state = systems.plant.GetPositionsAndVelocities(plant_context)
-            base_velocity = systems.plant.GetVelocities(plant_context)[self._base_velocity]
-            return bool(np.all(np.isfinite(state))) and (
-                np.linalg.norm(base_velocity) <= DIVERGENCE_SPEED_MPS
-            )
-
-        def log_boundary() -> bool:
-            observation = observation_port.Eval(observation_context).copy()
-            times.append(context.get_time())
-            observations.append(observation)
-            positions.append(systems.plant.GetPositions(plant_context)[self._base_position].copy())
-            return has_fallen(observation)
-
-        fell_at_s = diverged_at_s = None
-        start = time.perf_counter()
+        num_steps = int(round(duration_s / CONTROL_PERIOD_S))
         for step in range(num_steps + 1):
-            if step > 0 and not is_sound():
-                diverged_at_s = context.get_time()
-                commands.pop()  # the last transition ends in an unsound state: drop it
-                actions.pop()
-                break
+            if step > 0 and not self._is_sound(plant_context):
+                trace.diverged_at_s = context.get_time()
+                trace.commands.pop()  # the last transition ends in an unsound state: drop it
+                trace.actions.pop()
+                return
             systems.ApplyContextPerturbations(context)
             if step_callback is not None:
                 step_callback(step, context)
-            if log_boundary() and fell_at_s is None:
-                fell_at_s = context.get_time()
+            observation = observation_port.Eval(observation_context).copy()
+            position = systems.plant.GetPositions(plant_context)[self._base_position].copy()
+            trace.add_boundary(context.get_time(), observation, position)
+            if has_fallen(observation) and trace.fell_at_s is None:
+                trace.fell_at_s = context.get_time()
                 if stop_on_fall:
-                    break
+                    return
             if step == num_steps:
-                break
-            commands.append(command_port.Eval(command_context)[0])
+                return
+            trace.commands.append(command_port.Eval(command_context)[0])
             try:
                 self._simulator.AdvanceTo((step + 1) * CONTROL_PERIOD_S)
-            except RuntimeError:  # e.g. the contact solver's "Hessian ... is NaN"
-                diverged_at_s = context.get_time()
-                commands.pop()
-                break
+            except RuntimeError as error:
+                if not is_physics_failure(error):
+                    raise
+                trace.diverged_at_s = context.get_time()
+                trace.commands.pop()
+                return
             # The action chosen at the previous boundary, held until this one.
-            actions.append(action_port.Eval(controller_context).copy())
-        wall_time_s = time.perf_counter() - start
+            trace.actions.append(action_port.Eval(controller_context).copy())
 
-        diagnostics = getattr(systems.controller, "Diagnostics", None)
-        extras = diagnostics(controller_context) if diagnostics is not None else {}
-        if record and systems.visualizer is not None:
-            systems.visualizer.StopRecording()
-            if systems.meshcat is not None:
-                follow_with_camera(
-                    systems.meshcat,
-                    systems.visualizer.get_mutable_recording(),
-                    np.asarray(times),
-                    np.asarray(positions),
-                )
-            systems.visualizer.PublishRecording()
-        return EpisodeLog(
-            times_s=np.asarray(times),
-            observations=np.asarray(observations),
-            actions=np.asarray(actions).reshape(-1, robot.NUM_JOINTS),
-            commands=np.asarray(commands),
-            base_positions=np.asarray(positions),
-            fell_at_s=fell_at_s,
-            wall_time_s=wall_time_s,
-            extras=extras,
-            diverged_at_s=diverged_at_s,
+    def _is_sound(self, plant_context: Context) -> bool:
+        plant = self.systems.plant
+        state = plant.GetPositionsAndVelocities(plant_context)
+        base_velocity = plant.GetVelocities(plant_context)[self._base_velocity]
+        return bool(np.all(np.isfinite(state))) and (
+            np.linalg.norm(base_velocity) <= DIVERGENCE_SPEED_MPS
         )
+
+    def _publish_recording(self, trace: _Trace) -> None:
+        visualizer, meshcat = self.systems.visualizer, self.systems.meshcat
+        visualizer.StopRecording()
+        if meshcat is not None:
+            follow_with_camera(
+                meshcat,
+                visualizer.get_mutable_recording(),
+                np.asarray(trace.times),
+                np.asarray(trace.positions),
+            )
+        visualizer.PublishRecording()
+
+
+@dataclasses.dataclass
+class _Trace:
+    """What an episode has logged so far, at the control boundaries."""
+
+    times: list[float] = dataclasses.field(default_factory=list)
+    observations: list[np.ndarray] = dataclasses.field(default_factory=list)
+    positions: list[np.ndarray] = dataclasses.field(default_factory=list)
+    actions: list[np.ndarray] = dataclasses.field(default_factory=list)
+    commands: list[float] = dataclasses.field(default_factory=list)
+    fell_at_s: float | None = None
+    diverged_at_s: float | None = None
+
+    def add_boundary(self, time_s: float, observation: np.ndarray, position: np.ndarray) -> None:
+        self.times.append(time_s)
+        self.observations.append(observation)
+        self.positions.append(position)
+
+
+#: What Drake's discrete solvers say when the physics fails (e.g. SAP's "Hessian ... is
+#: NaN"); any other RuntimeError (a controller's, out of memory) is not a divergence.
+PHYSICS_FAILURE_WORDS = ("nan", "hessian", "sap", "solver", "converge", "contact", "finite")
+
+
+def is_physics_failure(error: RuntimeError) -> bool:
+    """Whether a RuntimeError raised while advancing the simulator is the physics failing
+    (a divergence, reported as such) rather than a fault of the program."""
+    if isinstance(error, torch.OutOfMemoryError):
+        return False
+    message = str(error).lower()
+    return any(word in message for word in PHYSICS_FAILURE_WORDS)
 
 
 #: Where the replay's camera sits relative to the base it follows (m, world axes: behind

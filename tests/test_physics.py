@@ -189,3 +189,26 @@ def test_diverging_physics_ends_the_episode_at_the_last_sound_state():
     assert len(log.observations) == len(log.actions) + 1 == len(log.commands) + 1
     metrics = episode_metrics(log)
     assert metrics["diverged"] is True and np.isfinite(metrics["distance_m"])
+
+
+def test_a_controller_fault_is_raised_as_what_it_is_not_read_as_divergence():
+    import numpy as np
+    import pytest
+
+    from drake_metaloco.blocks.controllers.base import JointTargetController
+    from drake_metaloco.diagram import MakeScenarioDiagram
+    from drake_metaloco.episode import EpisodeRunner
+    from drake_metaloco.scenario import load_scenario
+
+    class OutOfMemory(JointTargetController):
+        """Fails at 0.1 s as a torch allocation on a full machine does."""
+
+        def NextAction(self, context, history, state):
+            if context.get_time() >= 0.1:
+                raise RuntimeError("DefaultCPUAllocator: can't allocate memory: you tried to")
+            return history[-1].copy()
+
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), OutOfMemory()))
+    with pytest.raises(RuntimeError, match="allocate memory"):
+        runner.run(duration_s=1.0)
+    assert np.isfinite(runner.simulator.get_context().get_time())
