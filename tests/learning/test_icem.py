@@ -271,3 +271,97 @@ def test_a_higher_noise_exponent_draws_smoother_candidates():
     white, pink, brown = (_roughness(beta) for beta in (0.0, 1.0, 2.5))
     assert white == pytest.approx(2.0, rel=0.1)
     assert white > 2 * pink > 0 and pink > 2 * brown > 0
+
+
+def test_the_plan_is_the_first_action_of_the_best_candidate_scored():
+    planner = _toy_icem(population=30, iterations=3, keep_elite_fraction=0.3, seed=3)
+    scored = _scored(planner)
+    action = planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
+    sequences = torch.cat([batch for batch, _ in scored])
+    returns = torch.cat([batch_returns for _, batch_returns in scored])
+    best = int(torch.argmax(returns))
+    assert planner.last_predicted_return == pytest.approx(float(returns[best]))
+    assert torch.equal(action, sequences[best, 0])
+
+
+def test_with_return_mean_elites_the_plan_is_the_refitted_means_first_action():
+    history = torch.zeros(3, ACTION_DIM)
+    planner = _toy_icem(population=30, iterations=2, return_mean_elites=True)
+    action = planner.plan(torch.zeros(5), history, COMMAND)
+    mean = planner.warm_start[0]
+    low, high = planner.sampler.feasible_interval(history)
+    assert torch.equal(action, torch.clamp(mean[0], low, high))
+    best_first = _toy_icem(population=30, iterations=2).plan(torch.zeros(5), history, COMMAND)
+    assert not torch.equal(action, best_first)
+
+
+def test_the_condition_latent_reaches_the_model():
+    seen = []
+
+    def model(state, action, latent=None):
+        seen.append(latent)
+        next_state = state.clone()
+        next_state[..., 0] = action.mean(dim=-1) + latent[0]
+        return next_state
+
+    latent = torch.tensor([0.2, -1.0])
+    planner = ICEMPlanner(model, VELOCITY_ONLY, toy_sampler(ACTION_DIM), population=10, horizon=4)
+    planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND, latent=latent)
+    assert seen and all(torch.equal(given, latent) for given in seen)
+
+
+def test_a_seed_gives_one_plan_and_another_seed_another():
+    def plans(seed: int) -> torch.Tensor:
+        planner = _toy_icem(population=20, iterations=2, seed=seed)
+        return torch.stack(
+            [planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND) for _ in range(3)]
+        )
+
+    torch.manual_seed(123)  # the global generator must not matter
+    first = plans(0)
+    torch.manual_seed(456)
+    assert torch.equal(plans(0), first)
+    assert not torch.equal(plans(1), first)
+
+
+def test_without_a_warm_start_the_mean_holds_the_last_action():
+    history = torch.stack([torch.full((ACTION_DIM,), value) for value in (0.1, 0.15, 0.2)])
+    planner = _toy_icem(initial_std=0.3)
+    scored = _scored(planner)
+    planner.plan(torch.zeros(5), history, COMMAND)
+    mean_candidate = scored[-1][0][-1]  # the mean, scored last, projected
+    expected = planner.sampler.project(history[-1].expand(1, 8, ACTION_DIM), history)[0]
+    assert torch.equal(mean_candidate, expected)
+    assert float((mean_candidate[0] - history[-1]).abs().max()) < 0.06  # near the last one
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"population": 1}, "^need population >= 2, iterations >= 1 and population_decay >= 1$"),
+        ({"iterations": 0}, "^need population >= 2"),
+        ({"population_decay": 0.99}, "^need population >= 2"),
+        ({"elite_fraction": 0.0}, r"^elite_fraction must be in \(0, 1\], keep_elite_fraction in"),
+        ({"elite_fraction": 1.01}, "^elite_fraction must be in"),
+        ({"keep_elite_fraction": -0.01}, "^elite_fraction must be in"),
+        ({"keep_elite_fraction": 1.01}, "^elite_fraction must be in"),
+        ({"momentum": 1.0}, "^need 0 <= momentum < 1 and noise_exponent >= 0$"),
+        ({"momentum": -0.01}, "^need 0 <= momentum"),
+        ({"noise_exponent": -0.01}, "^need 0 <= momentum"),
+    ],
+)
+def test_options_out_of_range_are_refused_by_name(options, message):
+    with pytest.raises(ValueError, match=message):
+        _toy_icem(**options)
+
+
+def test_the_edges_of_the_option_ranges_are_taken():
+    for options in (
+        {"population": 2, "population_decay": 1.0},
+        {"iterations": 1, "elite_fraction": 1.0, "keep_elite_fraction": 1.0},
+        {"keep_elite_fraction": 0.0, "momentum": 0.0, "noise_exponent": 0.0},
+    ):
+        planner = _toy_icem(**options)
+        planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
+    assert _toy_icem(population=2).populations == [4]  # at least twice the 2 elites
+    assert _toy_icem(population=10, iterations=3, population_decay=2.0).populations == [10, 5, 4]
