@@ -365,3 +365,37 @@ def test_the_edges_of_the_option_ranges_are_taken():
         planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
     assert _toy_icem(population=2).populations == [4]  # at least twice the 2 elites
     assert _toy_icem(population=10, iterations=3, population_decay=2.0).populations == [10, 5, 4]
+
+
+def test_a_warm_start_of_the_wrong_shape_is_refused():
+    planner = _toy_icem()
+    for shape in ((8, ACTION_DIM), (2, 7, ACTION_DIM), (2, 8, ACTION_DIM + 1)):
+        planner.warm_start = torch.zeros(shape)
+        with pytest.raises(ValueError, match=r"warm_start must have shape \(1 \+ kept elites, 8"):
+            planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
+
+
+def test_the_std_never_drops_below_its_floor():
+    # Everything scores alike where the velocity is far off: the elites are any ten
+    # samples, their std about the initial 0.5; a floor of 2 rad widens the next ones.
+    planner = _toy_icem(
+        _free_sampler(), population=400, iterations=2, momentum=0.0, initial_std=0.5
+    )
+    planner.std_floor = 2.0
+    scored = _scored(planner)
+    planner.plan(torch.zeros(5), torch.zeros(3, ACTION_DIM), COMMAND)
+    second = scored[1][0][: planner.populations[1]]
+    assert float(second.std(dim=0).mean()) == pytest.approx(2.0, rel=0.1)
+
+
+def test_the_defaults_the_shipped_experts_plan_with_are_the_icem_papers():
+    # The shipped experts set only population, iterations and horizon: every other
+    # option is a default, and changing one changes every shipped plan. Pinneri et al.
+    # (2020): coloured noise of exponent 2, 10 % elites, 30 % of them kept, population
+    # decay 1.25, momentum 0.1; the std floor is CEM's here (0.05 rad).
+    planner = _toy_icem(population=100, iterations=3)
+    assert planner.noise_exponent == 2.0 and planner.momentum == 0.1
+    assert (planner.num_elites, planner.num_kept) == (10, 3)
+    assert planner.populations == [100, 80, 64]
+    assert planner.std_floor == 0.05 and not planner.return_mean_elites
+    assert ICEMPlanner(_position_model, VELOCITY_ONLY, toy_sampler(12)).populations == [100, 80, 64]
