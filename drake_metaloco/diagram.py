@@ -115,6 +115,9 @@ def MakeScenarioDiagram(
     context_perturbations: list[ContextPerturbation] = [friction, *faults, *amputation_systems]
     if controller.HasInputPort("amputated"):  # an expert told of the loss
         _ConnectAmputated(builder, controller, amputation_systems)
+    if controller.HasInputPort("action"):  # driven from outside (drake_metaloco.gym)
+        builder.ExportInput(controller.GetInputPort("action"), "action")
+        builder.ExportOutput(observation.get_output_port(), "observation")
 
     visualizer = None
     if meshcat is not None:
