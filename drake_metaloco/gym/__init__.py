@@ -27,7 +27,7 @@ def register_envs() -> None:
 register_envs()
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     # The environment imports pydrake; only registration happens on import.
     if name in ("SpotMicroEnv", "ActionController", "joint_targets", "normalised_action"):
         from drake_metaloco.gym import env

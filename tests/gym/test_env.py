@@ -174,3 +174,16 @@ def test_render_gives_an_rgb_frame_of_the_robot():
     frame = env.render()
     assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
     assert frame.std() > 10  # not a blank image: sky, ground and robot
+
+
+def test_render_publishes_the_episode_as_a_meshcat_replay():
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    meshcat = Meshcat(MeshcatParams(port=0))
+    env = SpotMicroEnv("amputation", render_mode="meshcat", meshcat=meshcat)
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(np.zeros(12, np.float32))
+    before = len(meshcat.StaticHtml())
+    assert env.render() is None
+    assert len(meshcat.StaticHtml()) > before  # the replay's animation is in the page now
