@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Rgba, SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
@@ -127,6 +128,7 @@ def MakeScenarioDiagram(
             meshcat,
             MeshcatVisualizerParams(publish_period=1.0 / REPLAY_FRAMES_PER_SECOND),
         )
+        AddGroundLines(meshcat)
     diagram = builder.Build()
     diagram.set_name(name)
     return ScenarioDiagram(
@@ -140,6 +142,42 @@ def MakeScenarioDiagram(
         visualizer=visualizer,
         meshcat=meshcat,
     )
+
+
+#: The replay's ground markings: lines every GROUND_LINE_SPACING_M over this area (m), so
+#: that a still frame shows the ground sliding under the tracked robot.
+GROUND_LINE_SPACING_M = 0.25
+GROUND_LINE_WIDTH_M = 0.015
+GROUND_LINE_AREA_M = ((-3.0, 15.0), (-4.0, 4.0))
+GROUND_LINES_PATH = "/drake/ground_lines"
+
+
+def AddGroundLines(meshcat: Meshcat) -> None:
+    """Draws a grid of dark stripes on the ground (Meshcat's own grid lies inside the
+    ground box) and hides Meshcat's world triad, which would stand still while the scene
+    slides. One triangle mesh: a saved replay keeps meshes (not Meshcat's line objects)."""
+    (x_low, x_high), (y_low, y_high) = GROUND_LINE_AREA_M
+    half = GROUND_LINE_WIDTH_M / 2
+    height = 0.0005  # just above the ground's top face
+    quads = [
+        ((x - half, y_low), (x + half, y_high))
+        for x in np.arange(x_low, x_high + 1e-9, GROUND_LINE_SPACING_M)
+    ] + [
+        ((x_low, y - half), (x_high, y + half))
+        for y in np.arange(y_low, y_high + 1e-9, GROUND_LINE_SPACING_M)
+    ]
+    vertices, faces = [], []
+    for (x0, y0), (x1, y1) in quads:
+        first = len(vertices)
+        vertices += [(x0, y0, height), (x1, y0, height), (x1, y1, height), (x0, y1, height)]
+        faces += [(first, first + 1, first + 2), (first, first + 2, first + 3)]
+    meshcat.SetTriangleMesh(
+        GROUND_LINES_PATH,
+        np.array(vertices, dtype=float).T,
+        np.array(faces, dtype=np.int32).T,
+        Rgba(0.3, 0.35, 0.3, 1.0),
+    )
+    meshcat.SetProperty("/Axes", "visible", False)
 
 
 def _ConnectAmputated(builder: DiagramBuilder, controller: System, amputations: list) -> None:

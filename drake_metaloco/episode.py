@@ -241,9 +241,10 @@ def is_physics_failure(error: RuntimeError) -> bool:
 
 
 #: Where the replay's camera sits relative to the base it follows (m, world axes: behind
-#: and to the right of the robot, above it), about 0.75 m away: the 0.2 m body then spans
-#: a fair part of the view and a missing lower leg is plain to see.
-CAMERA_OFFSET_M = (-0.35, -0.6, 0.3)
+#: and to the right of the robot, above it), about 0.55 m away: the 0.2 m body then spans
+#: over a third of the view, a missing lower leg is plain to see, and the ground's grid
+#: (`diagram.AddGroundLines`) is seen steeply enough to show.
+CAMERA_OFFSET_M = (-0.2, -0.4, 0.3)
 #: The height the camera looks at: about the walking base's, so the robot is mid-view.
 CAMERA_TARGET_HEIGHT_M = 0.12
 #: Seconds the followed base position is averaged over, so the view glides instead of
