@@ -51,6 +51,9 @@ def format_success(summary: dict[str, Any]) -> str:
 
 
 def format_distance(summary: dict[str, Any]) -> str:
+    """Mean ± standard deviation over the cell's episodes; one episode has no spread."""
+    if summary.get("episodes") == 1:
+        return f"{summary['distance_mean_m']:.2f} m (one episode)"
     return f"{summary['distance_mean_m']:.2f} ± {summary['distance_std_m']:.2f} m"
 
 

@@ -47,3 +47,11 @@ def test_a_grid_cell_is_summarised_where_it_has_episodes_and_a_dash_where_not():
     assert list(summary) == ["a"] and list(summary["a"]) == ["x"]
     assert table_head("model", "p") == ["| model | p |", "|---|---|"]
     assert table_row("a", "1", "2") == "| a | 1 | 2 |"
+
+
+def test_a_cell_of_one_episode_shows_no_spread():
+    from drake_metaloco.studies.stats import cell_summary, format_cell
+
+    one = [{"distance_m": 2.5, "fell": False, "desired_joint_jerk_rms": 1.0}]
+    assert format_cell(cell_summary(one)) == "100 %, 2.50 m (one episode)"
+    assert "±" in format_cell(cell_summary(one * 2))
