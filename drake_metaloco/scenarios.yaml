@@ -90,3 +90,12 @@ sequence:
   friction: {times_s: [0.0, 10.0, 10.0, 15.0, 15.0], values: [0.8, 0.8, 0.2, 0.2, 0.8]}
   pushes:
     - {start_s: 15.0, duration_s: 5.0, force_N: [0.0, 3.5, 0.0]}
+
+all_at_once:
+  description: "20 s of sudden events: default, a 12 N push from the left at 5 s, slippery ground (mu 0.2) from 10 s, the rear-left lower leg lost at 14 s."
+  duration_s: 20.0
+  pushes:
+    - {start_s: 5.0, duration_s: 0.2, force_N: [0.0, -12.0, 0.0]}
+  friction: {times_s: [0.0, 10.0, 10.0], values: [0.8, 0.8, 0.2]}
+  amputations:
+    - {leg: rear_left, start_s: 14.0}

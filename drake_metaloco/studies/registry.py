@@ -28,6 +28,7 @@ LISTED = (
     "leg_loss_late",
     "leg_loss_told",
     "pushes",
+    "all_at_once",
     "mirror_lateral_force",
     "sampling_ablation",
     "velocity_tracking",

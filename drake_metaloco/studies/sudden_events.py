@@ -7,11 +7,30 @@ import functools
 from pathlib import Path
 from typing import Any
 
-from drake_metaloco.studies.plots import grouped_bar_plot
-from drake_metaloco.studies.registry import DEFAULT_EXPERT, Study, register, seeds
+from drake_metaloco.studies.plots import bar_plot, grouped_bar_plot, likelihood_plot
+from drake_metaloco.studies.registry import (
+    DEFAULT_EXPERT,
+    META_FOUR,
+    Study,
+    register,
+    seeds,
+)
 from drake_metaloco.studies.runner import EpisodeTask
-from drake_metaloco.studies.stats import Rows, grid_cell, group_rows, table_head, table_row
+from drake_metaloco.studies.stats import (
+    Rows,
+    cell_summary,
+    format_distance,
+    format_success,
+    grid_cell,
+    group_rows,
+    mean_std,
+    one_scenario_cells,
+    table_head,
+    table_row,
+    welch_p_value,
+)
 from drake_metaloco.studies.three_legs import (
+    META_THREE_LEGS,
     late_leg_loss_time_s,
     leg_loss_report,
     leg_loss_tasks,
@@ -87,7 +106,94 @@ TOLD_ROWS = (
 )
 
 
+ALL_AT_ONCE = "all_at_once"
+#: When the scenario's events happen (s): the push, the slippery ground, the leg lost.
+ALL_AT_ONCE_EVENTS = (("push", 5.0), ("slippery", 10.0), ("rear-left leg lost", 14.0))
+ALL_AT_ONCE_ROWS = (
+    ("meta-trained, three legs", META_THREE_LEGS),
+    ("meta-trained, four conditions", META_FOUR),
+    ("default expert", DEFAULT_EXPERT),
+)
+
+
+def _all_at_once_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return [
+        EpisodeTask(label, ALL_AT_ONCE, controller, ALL_AT_ONCE, s, keep_series=True)
+        for label, controller in ALL_AT_ONCE_ROWS
+        for s in seeds(seed, episodes)
+    ]
+
+
+def _up_past(row: dict[str, Any], time_s: float) -> bool:
+    """Whether the episode had not fallen by `time_s`."""
+    fell_at = row.get("fell_at_s")
+    return not row["fell"] or (fell_at not in (None, "") and float(fell_at) > time_s)
+
+
+def _all_at_once_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    lines = table_head(
+        "controller",
+        "success",
+        "distance in 20 s",
+        *(f"up past the {name} ({time:g} s)" for name, time in ALL_AT_ONCE_EVENTS),
+        "time up",
+    )
+    summary: dict[str, Any] = {}
+    for label, cell in one_scenario_cells(rows, ALL_AT_ONCE_ROWS, ALL_AT_ONCE):
+        entry = summary[label] = cell_summary(cell)
+        survived = [
+            sum(_up_past(row, time + 0.5) for row in cell) / len(cell)
+            for _, time in ALL_AT_ONCE_EVENTS
+        ]
+        entry["survived_each_event"] = dict(
+            zip((name for name, _ in ALL_AT_ONCE_EVENTS), survived, strict=True)
+        )
+        up = mean_std(row["duration_s"] for row in cell)[0]
+        lines.append(
+            table_row(
+                label,
+                format_success(entry),
+                format_distance(entry),
+                *(f"{share * 100:.0f} %" for share in survived),
+                f"{up:.1f} s",
+            )
+        )
+    groups = group_rows(rows)
+    first, default = ALL_AT_ONCE_ROWS[0][0], "default expert"
+    if (first, ALL_AT_ONCE) in groups and (default, ALL_AT_ONCE) in groups:
+        p = welch_p_value(
+            *([r["distance_m"] for r in groups[(label, ALL_AT_ONCE)]] for label in (first, default))
+        )
+        summary["p_value_distance"] = p
+        lines.append(f"\nWelch t-test on distance, {first} vs default expert: p = {p:.2g}.")
+    lines.append(
+        "\nUp past an event: no fall before 0.5 s after it. An episode ends at a fall; its "
+        "distance is counted up to it."
+    )
+    bar_plot(
+        summary,
+        out / "all_at_once_distance.png",
+        "all at once: 20 s, push → slippery → rear-left leg lost",
+        keys=[label for label, _ in ALL_AT_ONCE_ROWS if label in summary],
+    )
+    likelihood_plot(
+        rows,
+        first,
+        out / "all_at_once_condition_likelihoods.png",
+        "all at once: push (5 s) → slippery (10 s) → rear-left leg lost (14 s)",
+    )
+    return "\n".join(lines), summary
+
+
 register(
+    Study(
+        ALL_AT_ONCE,
+        "20 s of sudden events (a 12 N push, slippery ground, a rear leg lost): the meta "
+        "controllers against the default expert",
+        10,
+        _all_at_once_tasks,
+        _all_at_once_report,
+    ),
     Study(
         "leg_loss_told",
         "the upper bound: experts told of the loss when it happens, losing their leg at 1–8 s",

@@ -40,7 +40,7 @@ def test_the_late_leg_loss_is_drawn_over_1_to_8_s():
     assert min(times) < 2.0 and max(times) > 6.0  # earlier and later than leg_loss
 
 
-@pytest.mark.parametrize("study", ["pushes", "leg_loss_late", "leg_loss_told"])
+@pytest.mark.parametrize("study", ["pushes", "leg_loss_late", "leg_loss_told", "all_at_once"])
 def test_a_sudden_events_study_runs_end_to_end(study, tmp_path, default_expert):
     out = tmp_path / study
     summary = evaluate(study, episodes=1, out=out, duration_s=0.2, workers=1, progress=False)
