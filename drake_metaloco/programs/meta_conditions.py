@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 from pathlib import Path
 
 from drake_metaloco import robot
@@ -14,6 +13,7 @@ from drake_metaloco.blocks.controllers.mpc import (
     resolve_expert,
     shipped_experts,
 )
+from drake_metaloco.blocks.controllers.registry import read_model_settings
 from drake_metaloco.blocks.observation import action_mirror, observation_mirror
 from drake_metaloco.blocks.perturbations.amputation import random_loss_step
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
@@ -48,6 +48,17 @@ def load_expert_datasets(experts: list[str]) -> tuple[list[TransitionDataset], l
     return datasets, directories
 
 
+def expert_condition(directory: Path) -> str:
+    """The condition an expert was trained in, as its expert.json's training recipe says
+    (a MetaTrainingError naming the file where it does not)."""
+    path = directory / EXPERT_CONFIG_FILE
+    training = read_model_settings(path, ("training",))["training"]
+    try:
+        return TrainingConfig.from_dict(training["config"]).condition
+    except (KeyError, TypeError, ValueError) as error:
+        raise MetaTrainingError(f"{path}: no readable training.config ({error})") from None
+
+
 MIRRORED_SUFFIX = "_mirrored"
 
 
@@ -65,13 +76,17 @@ def transitions_after_the_loss(dataset: TransitionDataset, directory: Path) -> T
     episodes cut at the step its scenario's amputation drew for their seed (an episode
     that ended before it dropped), the episodes it was fine-tuned from kept whole."""
 
-    training = json.loads((directory / EXPERT_CONFIG_FILE).read_text())["training"]
-    amputations = load_scenario(TrainingConfig.from_dict(training["config"]).condition).amputations
+    amputations = load_scenario(expert_condition(directory)).amputations
     if len(amputations) != 1:
         raise MetaTrainingError(f"{directory}: an expert told of a loss needs one amputation")
     (amputation,) = amputations
-    with (directory / LOG_FILE).open() as file:
-        seeds = [int(row["seed"]) for row in csv.DictReader(file)]
+    try:
+        with (directory / LOG_FILE).open() as file:
+            seeds = [int(row["seed"]) for row in csv.DictReader(file)]
+    except (OSError, KeyError, ValueError, TypeError) as error:
+        raise MetaTrainingError(
+            f"cannot read the episodes' seeds from {directory / LOG_FILE}: {error}"
+        ) from None
     first_own = dataset.num_episodes - len(seeds)
     if first_own < 0:
         raise MetaTrainingError(f"{directory}: more logged episodes than in its dataset")
@@ -115,10 +130,7 @@ def expert_conditions(
         if not mirror:
             conditions.append(Condition(name, dataset, center))
             continue
-        condition_name = json.loads((directory / "expert.json").read_text())["training"]["config"][
-            "condition"
-        ]
-        if is_own_mirror_image(load_scenario(condition_name)) and center is None:
+        if is_own_mirror_image(load_scenario(expert_condition(directory))) and center is None:
             doubled = with_mirror_images(dataset, observation_mirror(), action_mirror())
             conditions.append(Condition(name, doubled, center))
         else:

@@ -148,7 +148,7 @@ class Trainer:
         if with_data:
             if not (directory / DATASET_FILE).is_file():
                 raise TrainingError(f"--init-data: expert {spec!r} ships no {DATASET_FILE}")
-            self.dataset = TransitionDataset.load(directory / DATASET_FILE)
+            self.dataset = _load_dataset(directory / DATASET_FILE, f"--set init_from={spec}")
 
     @property
     def next_episode(self) -> int:
@@ -257,15 +257,24 @@ class Trainer:
                 f"{path} was made with another configuration; resume with the same "
                 f"arguments or a new --out (saved: {checkpoint['config']})"
             )
+        done = len(checkpoint.get("rows", []))
+        if done > self.total_episodes:
+            # A run only grows: fewer episodes would rewrite its recipe below its log.
+            raise TrainingError(
+                f"{self.out} holds {done} finished episodes; episodes="
+                f"{self.config.episodes} ({self.total_episodes} with the random ones) would "
+                f"cut it: a run only grows (episodes={done - self.config.random_episodes} or "
+                "more, or a new --out)"
+            )
         try:
             self.model.load_state_dict(checkpoint["model"])
             self.optimizer.load_state_dict(checkpoint["optimizer"])
             self.generator.set_state(checkpoint["generator"])
-            self.dataset = TransitionDataset.load(self.out / DATASET_FILE)
         except (RuntimeError, ValueError, KeyError) as error:
             raise TrainingError(
                 f"checkpoint in {self.out} does not fit this model: {error}"
             ) from None
+        self.dataset = _load_dataset(self.out / DATASET_FILE, f"cannot resume {self.out}")
         committed = int(checkpoint["dataset_episodes"])
         if self.dataset.num_episodes < committed:
             raise TrainingError(f"{self.out / DATASET_FILE} does not match {path}")
@@ -341,6 +350,15 @@ class Trainer:
         plt.close(figure)
 
 
+def _load_dataset(path: Path, what: str) -> TransitionDataset:
+    """The dataset at `path`; a TrainingError saying `what` needed it where it is
+    missing or damaged."""
+    try:
+        return TransitionDataset.load(path)
+    except (OSError, ValueError) as error:
+        raise TrainingError(f"{what}: {error}") from None
+
+
 def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
@@ -405,7 +423,8 @@ def _train(config: TrainingConfig, out: Path, *, resume: bool, progress: bool) -
     finally:
         bar.close()
     if resume and trainer.next_episode >= trainer.total_episodes:
-        # A run resumed with fewer or as many episodes as it has: record that as its end.
+        # A finished run resumed as it is: its derived files (log, model, expert.json)
+        # rewritten from the checkpoint, in case a kill came between their renames.
         trainer.save_checkpoint()
     trainer.plot_learning_curve()
     return trainer

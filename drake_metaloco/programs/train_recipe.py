@@ -10,7 +10,7 @@ from drake_metaloco import robot
 from drake_metaloco.blocks.observation import REWARD_INDICES
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
 from drake_metaloco.learning.planning.reward import WalkingReward
-from drake_metaloco.programs.recipes import build, check_fields, check_range
+from drake_metaloco.programs.recipes import RecipeError, build, check_fields, check_range
 from drake_metaloco.scenario import MAX_SEED, ScenarioError, check_duration, load_scenario
 
 PLANNER_BUDGETS = {  # RS, CEM, MPPI at equal model evaluations per step: 10 000 rows
@@ -96,6 +96,8 @@ class TrainingConfig:
         mpc["reward_options"] = base["reward_options"] | reward_options
         try:
             values["mpc"] = _checked_mpc_config(MpcConfig.from_dict(base | mpc))
+        except RecipeError:
+            raise  # it names the field already
         except ValueError as error:
             raise TrainingError(f"mpc: {error}") from None
         config = build(cls, values)

@@ -1,6 +1,10 @@
 """Every bad value on a command line or in a recipe is refused by name before any work:
 exit 2, one line, nothing written."""
 
+import json
+import shutil
+from pathlib import Path
+
 import pytest
 
 from drake_metaloco.programs import meta_train, simulate, train
@@ -79,3 +83,85 @@ def test_a_binary_recipe_is_refused_by_name(tmp_path, refused):
     for program in (train, meta_train):
         line = refused(program, ["--recipe", recipe, "--out", tmp_path / "out"])
         assert f"recipe {recipe} is not a text file" in line
+
+
+SHIPPED = Path(__file__).parents[2] / "models" / "learned"
+
+
+def _model_folder(tmp_path, kind: str, settings: dict | str | None) -> Path:
+    """A copy of a shipped model's weights with `settings` as its expert.json or meta.json
+    (text as it is; None: no file)."""
+    source, weights, name = {
+        "expert": (SHIPPED / "experts" / "default", "model.pt", "expert.json"),
+        "meta": (SHIPPED / "meta" / "four_conditions", "meta_model.pt", "meta.json"),
+    }[kind]
+    folder = tmp_path / kind
+    folder.mkdir()
+    shutil.copy(source / weights, folder / weights)
+    if settings is not None:
+        text = settings if isinstance(settings, str) else json.dumps(settings)
+        (folder / name).write_text(text)
+    return folder
+
+
+def _shipped_settings(kind: str) -> dict:
+    path = {"expert": "experts/default/expert.json", "meta": "meta/four_conditions/meta.json"}
+    return json.loads((SHIPPED / path[kind]).read_text())
+
+
+def _with(values: dict, path: str, value) -> dict:
+    *parents, leaf = path.split(".")
+    target = values
+    for parent in parents:
+        target = target[parent]
+    target[leaf] = value
+    return values
+
+
+@pytest.mark.parametrize(
+    "kind, change, message",
+    [
+        ("expert", None, "expert.json is missing"),
+        ("expert", "{not json", "expert.json is not valid JSON"),
+        ("expert", "[]", "expert.json must hold a mapping, got list"),
+        ("expert", "{}", "expert.json has no mpc field"),
+        ("expert", ("mpc.constrained", "yes"), "mpc.constrained must be true or false, got 'yes'"),
+        ("expert", ("mpc.max_jerk", -1), "mpc.max_jerk must be in (0, inf], got -1"),
+        ("expert", ("mpc.planner", 3), "mpc.planner must be a name, got 3"),
+        (
+            "expert",
+            ("mpc.planner_options.population", "100"),
+            "planner option population needs an integer, got '100'",
+        ),
+        ("meta", None, "meta.json is missing"),
+        ("meta", ("adaptation", None), "adaptation must be a mapping"),
+        ("meta", ("adaptation.inner_steps", "5"), "adaptation.inner_steps must be an integer"),
+        ("meta", ("mpc.constrained", 1), "mpc.constrained must be true or false, got 1"),
+    ],
+)
+def test_a_model_folders_settings_are_checked_by_file_and_field(
+    tmp_path, refused, kind, change, message
+):
+    if change is None or isinstance(change, str):
+        settings = change
+    else:
+        settings = _with(_shipped_settings(kind), *change)
+    folder = _model_folder(tmp_path, kind, settings)
+    line = refused(
+        simulate, ["--controller", f"{kind}:{folder}", "--duration", "0.04", "--no-replay"]
+    )
+    assert f"{folder}/{kind}.json" in line and message in line, line
+
+
+def test_a_planner_too_large_for_memory_is_refused_before_it_runs(refused):
+    line = refused(
+        simulate,
+        [
+            "--controller",
+            "expert:default?population=100000000",
+            "--duration",
+            "0.04",
+            "--no-replay",
+        ],
+    )
+    assert "make 1030000010 model rows per step; at most 1000000" in line

@@ -250,7 +250,7 @@ def test_adaptation_can_be_switched_off_from_the_controller_spec(tiny_meta_model
     runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("slippery"), controller))
     log = runner.run(duration_s=0.2, seed=1)
     assert log.extras["most_likely_condition_share"]  # likelihoods are still reported
-    for bad, message in (("bogus=1", "bogus"), ("inner_steps=many", "needs a int")):
+    for bad, message in (("bogus=1", "bogus"), ("inner_steps=many", "needs an integer")):
         with pytest.raises(ControllerError, match=message):
             make_controller(f"meta:{tiny_meta_model}?{bad}")
 

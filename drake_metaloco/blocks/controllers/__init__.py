@@ -144,17 +144,24 @@ def _split_query(query: str, keys: tuple[str, ...]) -> tuple[dict, list[str]]:
     return chosen, rest
 
 
+_TYPE_NAMES = {int: "an integer", float: "a finite number", bool: "true or false", str: "a text"}
+
+
 def _typed(what: str, key: str, value, default):
     """`value` as the type of the option's `default` (an int where a float is wanted is
-    taken; None: an optional number), else a ControllerError naming the option."""
+    taken; None: an optional number), else a ControllerError naming the option. NaN and
+    infinity are refused: every comparison a planner checks its options with is false."""
+    import math
+
     if default is None:
         expected = type(value) if type(value) in (int, float) else float
     else:
         expected = type(default)
     if expected is float and type(value) is int:
-        return float(value)
-    if type(value) is not expected:
-        raise ControllerError(f"{what} {key} needs a {expected.__name__}, got {value!r}")
+        value = float(value)
+    if type(value) is not expected or (expected is float and not math.isfinite(value)):
+        name = _TYPE_NAMES.get(expected, f"a {expected.__name__}")
+        raise ControllerError(f"{what} {key} needs {name}, got {value!r}")
     return value
 
 
@@ -181,6 +188,15 @@ def with_planner_overrides(config: MpcConfig, overrides: dict) -> MpcConfig:
             )
         overrides[key] = _typed("planner option", key, value, defaults[key])
     return dataclasses.replace(config, planner=planner, planner_options=options | overrides)
+
+
+def checked_planner_options(config: MpcConfig) -> MpcConfig:
+    """`config` with its planner and options checked as a `?KEY=VALUE` is: what a model
+    folder's settings file says is held to what a command line may say."""
+    import dataclasses
+
+    options = {"planner": config.planner, **config.planner_options}
+    return with_planner_overrides(dataclasses.replace(config, planner_options={}), options)
 
 
 def _make_meta(spec: str, *, device: str) -> System:

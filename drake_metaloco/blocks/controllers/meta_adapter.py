@@ -13,7 +13,6 @@ step k − 1, 20 ms old (on a robot the adaptation's own compute time would cost
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -32,7 +31,11 @@ from pydrake.systems.framework import (
 from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
 from drake_metaloco.blocks.controllers.mpc import MpcController
-from drake_metaloco.blocks.controllers.registry import resolve_learned, shipped_learned
+from drake_metaloco.blocks.controllers.registry import (
+    read_model_settings,
+    resolve_learned,
+    shipped_learned,
+)
 from drake_metaloco.blocks.observation import OBSERVATION_SIZE
 from drake_metaloco.learning.meta.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
 from drake_metaloco.learning.models.meta_model import MetaModel
@@ -256,25 +259,32 @@ def load_meta_controller(
     """The meta controller a directory holds; `adaptation_overrides` (AdaptationConfig
     fields) replace the shipped adapter settings, e.g. {"inner_steps": 0};
     `planner_overrides` the planner and its options, e.g. {"horizon": 20}."""
-    from drake_metaloco.blocks.controllers import with_planner_overrides
+    from drake_metaloco.blocks.controllers import checked_planner_options, with_planner_overrides
+    from drake_metaloco.programs.recipes import build
 
     meta_model = MetaModel.load(directory / META_MODEL_FILE, device=device)
-    mpc_config, adaptation = MpcConfig(), AdaptationConfig()
-    centers = None
     config_path = directory / META_CONFIG_FILE
-    if config_path.is_file():
-        try:
-            values = json.loads(config_path.read_text())
-            mpc_config = MpcConfig.from_dict(values["mpc"])
-            adaptation = AdaptationConfig(**values.get("adaptation", {}))
-            by_condition = values.get("condition_nominal_joint_positions")
-            if by_condition is not None:
-                centers = [
-                    joint_angles_or_none(by_condition[name], f"the box centre of {name!r}")
-                    for name in meta_model.condition_names
-                ]
-        except (ValueError, KeyError, TypeError) as error:
-            raise ValueError(f"{config_path}: {error}") from None
+    values = read_model_settings(config_path, ("mpc", "adaptation"))
+    centers = None
+    try:
+        mpc_config = checked_planner_options(MpcConfig.from_dict(values["mpc"]))
+        adaptation = build(AdaptationConfig, values["adaptation"], "adaptation")
+        by_condition = values.get("condition_nominal_joint_positions")
+        if by_condition is not None:
+            if not isinstance(by_condition, dict):
+                raise ValueError(
+                    f"condition_nominal_joint_positions must be a mapping, got {by_condition!r}"
+                )
+            centers = [
+                joint_angles_or_none(by_condition[name], f"the box centre of {name!r}")
+                for name in meta_model.condition_names
+            ]
+    except KeyError as error:
+        raise ValueError(
+            f"{config_path}: condition_nominal_joint_positions has no {error}"
+        ) from None
+    except (ValueError, TypeError) as error:
+        raise ValueError(f"{config_path}: {error}") from None
     mpc_config = with_planner_overrides(mpc_config, planner_overrides or {})
     if adaptation_overrides:
         try:

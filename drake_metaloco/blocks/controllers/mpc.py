@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -14,7 +13,11 @@ from pydrake.systems.framework import Context, State
 
 from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import JointTargetController
-from drake_metaloco.blocks.controllers.registry import resolve_learned, shipped_learned
+from drake_metaloco.blocks.controllers.registry import (
+    read_model_settings,
+    resolve_learned,
+    shipped_learned,
+)
 from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
 from drake_metaloco.learning.meta.adaptation import load_parameters_into
 from drake_metaloco.learning.models.forward_model import ForwardModel
@@ -197,13 +200,15 @@ def shipped_experts() -> list[str]:
 
 
 def load_expert(directory: Path, *, device: str = "cpu") -> tuple[ForwardModel, MpcConfig]:
-    """The forward model and MPC configuration an expert directory holds."""
+    """The forward model and MPC configuration an expert directory holds; a ValueError
+    naming the file and the field where either is missing or wrong."""
+    from drake_metaloco.blocks.controllers import checked_planner_options
+
     model = ForwardModel.load(directory / EXPERT_MODEL_FILE, device=device)
     config_path = directory / EXPERT_CONFIG_FILE
-    config = MpcConfig()
-    if config_path.is_file():
-        try:
-            config = MpcConfig.from_dict(json.loads(config_path.read_text())["mpc"])
-        except (ValueError, KeyError, TypeError) as error:
-            raise ValueError(f"{config_path}: {error}") from None
+    values = read_model_settings(config_path, ("mpc",))
+    try:
+        config = checked_planner_options(MpcConfig.from_dict(values["mpc"]))
+    except (ValueError, TypeError) as error:
+        raise ValueError(f"{config_path}: {error}") from None
     return model, config

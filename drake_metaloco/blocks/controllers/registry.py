@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import Any
 
 from drake_metaloco import robot
 
@@ -27,3 +29,26 @@ def resolve_learned(spec: str, kind: str, marker_file: str) -> Path:
 
 def shipped_learned(kind: str, marker_file: str) -> list[str]:
     return sorted(p.name for p in learned_root(kind).glob("*") if (p / marker_file).is_file())
+
+
+def read_model_settings(path: Path, required: tuple[str, ...]) -> dict[str, Any]:
+    """The mapping a model folder's settings file (expert.json, meta.json) holds, with
+    its `required` fields. A missing file is an error, not the defaults: they are another
+    planner than the model was trained with (a ValueError naming the file, as for any
+    unreadable, non-JSON or incomplete one)."""
+    try:
+        values = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path} is missing (the model's planner and settings)") from None
+    except OSError as error:
+        raise ValueError(f"cannot read {path}: {error.strerror or error}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a text file (JSON in UTF-8)") from None
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is not valid JSON: {error}") from None
+    if not isinstance(values, dict):
+        raise ValueError(f"{path} must hold a mapping, got {type(values).__name__}")
+    missing = [name for name in required if name not in values]
+    if missing:
+        raise ValueError(f"{path} has no {', '.join(missing)} field")
+    return values

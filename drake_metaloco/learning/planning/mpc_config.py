@@ -8,6 +8,7 @@ so training, evaluation and the Drake MPC block build the same planner from it.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,11 @@ from drake_metaloco.learning.planning import make_planner
 from drake_metaloco.learning.planning.planners import Planner
 from drake_metaloco.learning.planning.reward import StateIndices, WalkingReward
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, ConstrainedActionSampler
+from drake_metaloco.programs.recipes import RecipeError, check_range, check_types
+
+#: Model rows one control step may evaluate (candidates × horizon × iterations): the
+#: shipped planners use 1 000 to 10 000; beyond this a step's tensors outgrow memory.
+MAX_MODEL_ROWS_PER_STEP = 1_000_000
 
 
 @dataclasses.dataclass
@@ -52,14 +58,22 @@ class MpcConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> MpcConfig:
+    def from_dict(cls, values: dict[str, Any], where: str = "mpc") -> MpcConfig:
+        """The settings `values` hold (a recipe's `mpc`, an expert.json's); a ValueError
+        naming the field (`where`.NAME) for an unknown one, a wrong type or range."""
+        if not isinstance(values, dict):
+            raise RecipeError(f"{where} must be a mapping, got {values!r}")
         names = {field.name for field in dataclasses.fields(cls)}
         unknown = set(values) - names
         if unknown:
             raise ValueError(f"unknown MPC settings {sorted(unknown)}; valid: {sorted(names)}")
+        values = dict(values)  # the caller's mapping is left as it was
         if values.get("action_half_range") is not None:
-            half_range = tuple(float(v) for v in values["action_half_range"])
-            if len(half_range) != 3 or min(half_range) <= 0:
+            try:
+                half_range = tuple(float(v) for v in values["action_half_range"])
+            except (TypeError, ValueError):
+                half_range = ()
+            if len(half_range) != 3 or not all(0 < v < math.inf for v in half_range):
                 raise ValueError(
                     "action_half_range needs 3 positive numbers (hip roll, hip pitch, knee), "
                     f"got {values['action_half_range']!r}"
@@ -71,6 +85,11 @@ class MpcConfig:
         values["stance_after_loss"] = joint_angles_or_none(
             values.get("stance_after_loss"), "stance_after_loss"
         )
+        # After the angles' own checks above (which take any sequence, an array too).
+        check_types(cls, values, where)
+        for name in ("control_period_s", "max_velocity", "max_acceleration", "max_jerk"):
+            if name in values:
+                check_range(values[name], f"{where}.{name}", 0.0, math.inf, above_low=True)
         return cls(**values)
 
 
@@ -123,7 +142,7 @@ def make_mpc_planner(
 ) -> Planner:
     """The planner `config` describes, around `model`, on `device`."""
     sampler = make_action_sampler(lower, upper, config, device)
-    return make_planner(
+    planner = make_planner(
         config.planner,
         model=model,
         reward=make_reward(config, indices),
@@ -132,3 +151,11 @@ def make_mpc_planner(
         seed=seed,
         **config.planner_options,
     )
+    # Checked here, where the planner is made: its first step would fail for memory.
+    rows = planner.model_evaluations_per_step
+    if rows > MAX_MODEL_ROWS_PER_STEP:
+        raise ValueError(
+            f"the planner's options {config.planner_options} make {rows} model rows per "
+            f"step; at most {MAX_MODEL_ROWS_PER_STEP}"
+        )
+    return planner
