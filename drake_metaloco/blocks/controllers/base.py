@@ -7,9 +7,7 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
 from drake_metaloco import robot
 from drake_metaloco.blocks.observation import OBSERVATION_SIZE
-from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
-
-HISTORY_LENGTH = 3  # the sampler draws each action from the previous three
+from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, HISTORY_LENGTH
 
 
 class JointTargetController(LeafSystem):
@@ -53,7 +51,7 @@ class JointTargetController(LeafSystem):
         return int(context.get_numeric_parameter(self._seed_index).GetAtIndex(0))
 
     def action_history(self, context: Context) -> np.ndarray:
-        """The last three actions, shape (3, 12), oldest first."""
+        """The last HISTORY_LENGTH actions, shape (HISTORY_LENGTH, 12), oldest first."""
         history = context.get_discrete_state(self._history_index).get_value()
         return np.asarray(history).reshape(HISTORY_LENGTH, robot.NUM_JOINTS)
 

@@ -31,7 +31,7 @@ from typing import Any, Protocol
 import torch
 from torch import Tensor
 
-from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
+from drake_metaloco.learning.planning.sampling import HISTORY_LENGTH, ConstrainedActionSampler
 
 
 class DynamicsModel(Protocol):
@@ -139,9 +139,9 @@ class Planner(ABC):
         history = torch.as_tensor(history, dtype=torch.float32, device=self.device)
         if state.dim() != 1:
             raise ValueError(f"state must have shape (state_dim,), got {tuple(state.shape)}")
-        if history.shape != (3, self.sampler.action_dim):
+        if history.shape != (HISTORY_LENGTH, self.sampler.action_dim):
             raise ValueError(
-                f"history must have shape (3, {self.sampler.action_dim}), got "
+                f"history must have shape ({HISTORY_LENGTH}, {self.sampler.action_dim}), got "
                 f"{tuple(history.shape)}"
             )
         return state, history

@@ -49,6 +49,8 @@ ArrayLike = float | Sequence[float] | np.ndarray | Tensor
 
 #: The paper's control period: one action every 1/50 s.
 CONTROL_PERIOD_S = 0.02
+#: Actions a sample is drawn from: the last three give its velocity, acceleration and jerk.
+HISTORY_LENGTH = 3
 
 
 class ConstrainedActionSampler:
@@ -123,7 +125,7 @@ class ConstrainedActionSampler:
         """A (3, action_dim) history of standing still at ``action`` (clipped into the box)."""
         position = _vector(action, self.action_dim, "action", self.device)
         position = torch.minimum(torch.maximum(position, self.lower), self.upper)
-        return position.expand(3, self.action_dim).clone()
+        return position.expand(HISTORY_LENGTH, self.action_dim).clone()
 
     def feasible_interval(self, history: Tensor) -> tuple[Tensor, Tensor]:
         """Bounds (low, high) on the next action given the last three, oldest first.
@@ -270,10 +272,10 @@ class ConstrainedActionSampler:
 
     def _check_history(self, history: Tensor) -> Tensor:
         history = torch.as_tensor(history, dtype=torch.float32, device=self.device)
-        if history.dim() not in (2, 3) or history.shape[-2:] != (3, self.action_dim):
+        if history.dim() not in (2, 3) or history.shape[-2:] != (HISTORY_LENGTH, self.action_dim):
             raise ValueError(
-                f"history must have shape (3, {self.action_dim}) or (batch, 3, "
-                f"{self.action_dim}), oldest first; got {tuple(history.shape)}"
+                f"history must have shape ({HISTORY_LENGTH}, {self.action_dim}) or (batch, "
+                f"{HISTORY_LENGTH}, {self.action_dim}), oldest first; got {tuple(history.shape)}"
             )
         return history
 
