@@ -1,7 +1,8 @@
 """`python -m drake_metaloco COMMAND [ARGS...]`, one entry point for every program."""
 
 import sys
-from importlib import import_module
+
+from drake_metaloco.programs.cli import run_program
 
 COMMANDS = {
     "simulate": "drake_metaloco.programs.simulate",
@@ -23,7 +24,12 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 0 if argv and not asked else 2
-    return import_module(COMMANDS[argv[0]]).main(argv[1:])
+    return run_program(COMMANDS[argv[0]], argv[1:])
+
+
+def simulate() -> int:
+    """The `drake-metaloco-simulate` command."""
+    return run_program(COMMANDS["simulate"])
 
 
 if __name__ == "__main__":

@@ -106,13 +106,61 @@ def load_scenario(
         scenario = yaml_load_typed(
             schema=Scenario, filename=str(path), child_name=name, defaults=Scenario()
         )
-        if text is not None:
-            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
     except Exception as error:
-        source = "--scenario-text" if text else str(path)
-        raise ScenarioError(f"invalid scenario {name!r} in {source}: {_one_line(error)}") from None
+        raise _invalid(name, str(path), _read_yaml(path)[name], error) from None
+    if text is not None:
+        try:
+            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+        except Exception as error:
+            raise _invalid(name, "--scenario-text", text, error) from None
     validate_scenario(scenario)
     return scenario
+
+
+def _invalid(name: str, source: str, given: dict | str, error: Exception) -> ScenarioError:
+    """The error of a scenario Drake could not read, naming the field that failed and the
+    shape it takes (Drake's own message names neither, e.g. "0.3" for `friction: 0.3`)."""
+    import yaml
+
+    try:
+        values = yaml.safe_load(given) if isinstance(given, str) else given
+    except yaml.YAMLError:
+        values = None
+    fields = {field.name: field.type for field in dataclasses.fields(Scenario)}
+    if isinstance(values, dict):
+        for key, value in values.items():
+            if key not in fields:
+                return ScenarioError(
+                    f"invalid scenario {name!r} in {source}: unknown field {key!r}; valid "
+                    f"fields: {', '.join(fields)}"
+                )
+            try:
+                yaml_load_typed(schema=Scenario, data=yaml.safe_dump({key: value}))
+            except Exception:
+                return ScenarioError(
+                    f"invalid scenario {name!r} in {source}: {key} must be "
+                    f"{_shape(fields[key])}, got {value!r}"
+                )
+    return ScenarioError(f"invalid scenario {name!r} in {source}: {_one_line(error)}")
+
+
+def _shape(kind: object) -> str:
+    """How a field of type `kind` is written in YAML, e.g. {times_s: [...], values: [...]}."""
+    if dataclasses.is_dataclass(kind):
+        return (
+            "{"
+            + ", ".join(f"{f.name}: {_value_shape(f.type)}" for f in dataclasses.fields(kind))
+            + "}"
+        )
+    if getattr(kind, "__origin__", None) is list:
+        (item,) = kind.__args__
+        return f"a list of {_shape(item)}"
+    names = {float: "a number", int: "an integer", str: "a text", bool: "true or false"}
+    return names.get(kind, f"a mapping of {getattr(kind, '__name__', kind)} fields")
+
+
+def _value_shape(kind: object) -> str:
+    return "[...]" if getattr(kind, "__origin__", None) is list else "..."
 
 
 def mirror_scenario(scenario: Scenario) -> Scenario:

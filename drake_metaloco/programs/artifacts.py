@@ -8,7 +8,6 @@ import os
 import signal
 import stat
 import subprocess
-import sys
 import tempfile
 import threading
 from collections.abc import Callable, Iterator
@@ -17,14 +16,10 @@ from typing import Any
 
 import torch
 
-#: The exit code of a program stopped by Ctrl-C (128 + SIGINT, as shells report it).
-INTERRUPTED_EXIT_CODE = 130
-
-
-def interrupted(what_remains: str) -> int:
-    """One line on stderr saying what an interrupted program leaves; its exit code."""
-    print(f"interrupted: {what_remains}", file=sys.stderr)
-    return INTERRUPTED_EXIT_CODE
+from drake_metaloco.programs.cli import (  # noqa: F401 (the programs' import)
+    INTERRUPTED_EXIT_CODE,
+    interrupted,
+)
 
 
 @contextlib.contextmanager

@@ -372,9 +372,15 @@ def _run_recipe(recipe: MetaTrainingRecipe, out: Path) -> tuple[dict[str, Any], 
 
 def main(argv: list[str] | None = None) -> int:
     parser = recipe_parser(__doc__, "meta-training", "reptile.outer_iterations=20000")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=DEFAULT_TORCH_THREADS,
+        help=f"torch threads (default {DEFAULT_TORCH_THREADS}, the threading rule)",
+    )
     args = parser.parse_args(argv)
-    set_torch_threads(DEFAULT_TORCH_THREADS)
     try:
+        set_torch_threads(args.threads)
         check_out(args.out)
         values = apply_overrides(read_recipe_file(args.recipe), args.set)
         recipe = MetaTrainingRecipe.from_dict(values)

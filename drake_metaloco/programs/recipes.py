@@ -20,6 +20,8 @@ from typing import Any
 
 import yaml
 
+from drake_metaloco.programs.cli import ProgramParser
+
 RECIPE_FILE = "recipe.yaml"
 
 
@@ -29,9 +31,7 @@ class RecipeError(ValueError):
 
 def recipe_parser(doc: str, what: str, example: str) -> argparse.ArgumentParser:
     """The command line of a program run by a recipe: --recipe, --set and --out."""
-    parser = argparse.ArgumentParser(
-        description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = ProgramParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--recipe", type=Path, help=f"a {what} recipe (YAML; see recipes/)")
     parser.add_argument(
         "--set",

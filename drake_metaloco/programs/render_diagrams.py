@@ -9,7 +9,6 @@ Needs Graphviz's `dot` (e.g. `apt-get install graphviz`).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -17,6 +16,13 @@ import pydot
 
 from drake_metaloco.blocks.controllers import DEFAULT_CONTROLLER, make_controller
 from drake_metaloco.diagram import MakeScenarioDiagram
+from drake_metaloco.programs.artifacts import (
+    OutputError,
+    atomic_write_file,
+    check_output_folder,
+    interrupted,
+)
+from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.scenario import load_scenario, scenario_names
 
 
@@ -32,14 +38,21 @@ def render_scenario_svg(scenario_name: str, controller: str | None = None) -> by
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = ProgramParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("diagrams"))
     args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    for name in scenario_names():
-        path = args.out / f"{name}.svg"
-        path.write_bytes(render_scenario_svg(name))
-        print(f"wrote {path}")
+    try:
+        check_output_folder(args.out)
+        for name in scenario_names():
+            path = args.out / f"{name}.svg"
+            svg = render_scenario_svg(name)
+            atomic_write_file(path, lambda temporary, svg=svg: temporary.write_bytes(svg))
+            print(f"wrote {path}")
+    except OutputError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return interrupted(f"the diagrams written so far in {args.out} are whole")
     return 0
 
 

@@ -37,6 +37,7 @@ from drake_metaloco.programs.artifacts import (
     interrupted,
     is_regular_or_new,
 )
+from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.scenario import (
     Scenario,
     ScenarioError,
@@ -189,7 +190,7 @@ def _summary(metrics: dict) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ProgramParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--scenario", default="default", help="scenario name (see --list)")

@@ -15,7 +15,6 @@ instead of the four-legged pose; its half-widths stay the authors'.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 from collections.abc import Sequence
@@ -29,6 +28,7 @@ from pydrake.multibody.tree import SpatialInertia
 from scipy.optimize import minimize
 
 from drake_metaloco import robot
+from drake_metaloco.programs.cli import ProgramParser
 
 # How far each joint may move from the four-legged nominal pose in the search, per
 # (hip roll, hip pitch, knee): 1.5× the action box. Wider (0.4, 0.6, 0.6) gains margin
@@ -215,7 +215,7 @@ def _feet_down(joint_positions: np.ndarray, missing_leg: str, base_height: float
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ProgramParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--leg", required=True, help=", ".join(robot.LEG_NAMES))
     args = parser.parse_args(argv)
     if args.leg not in robot.LEG_NAMES:

@@ -12,6 +12,7 @@ episodes already done, so an interrupted study continues where it stopped.
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import json
 import math
@@ -22,7 +23,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from drake_metaloco.blocks.controllers import ControllerError
+from drake_metaloco.blocks.controllers import (
+    DEFAULT_TORCH_THREADS,
+    ControllerError,
+    set_torch_threads,
+)
 from drake_metaloco.programs.artifacts import (
     FINISHED_MODEL_FILES,
     OutputError,
@@ -32,6 +37,7 @@ from drake_metaloco.programs.artifacts import (
     output_lock,
     refuse_finished,
 )
+from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.scenario import ScenarioError, check_duration
 from drake_metaloco.studies.registry import STUDIES, get_study
 from drake_metaloco.studies.runner import (
@@ -58,6 +64,7 @@ def evaluate(
     executor: str = "local",
     ray_address: str | None = None,
     rerun_rows: Sequence[str] = (),
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """Runs the study's missing episodes and writes its report; returns its summary, with
     the folder it wrote as "out".
@@ -65,6 +72,7 @@ def evaluate(
     `duration_s` shortens every episode (for quick checks; the paper's are 10 or 20 s).
     `executor` and `ray_address`: see `run_tasks`. `rerun_rows` (row labels, e.g.
     "meta-trained") runs those rows' episodes again, e.g. after their model was retrained.
+    `threads`: torch threads per worker (None: the threading rule's one).
     """
     study = get_study(study_name)
     episodes = study.default_episodes if episodes is None else episodes
@@ -73,6 +81,7 @@ def evaluate(
     if not 0 <= seed <= 1_000_000:  # the study's seeds are seed * 1000 + 10 000 + episode
         raise EvaluationError(f"--seed must be in [0, 1000000], got {seed}")
     check_executor(executor)
+    set_torch_threads(threads)  # checked (the rule's message), and this process's too
     if duration_s is not None:
         check_duration(duration_s, "--duration")  # a scenario's bounds
     options = {"study": study_name, "episodes": episodes, "seed": seed, "duration_s": duration_s}
@@ -89,6 +98,7 @@ def evaluate(
             progress=progress,
             executor=executor,
             ray_address=ray_address,
+            threads=threads,
         )
 
 
@@ -102,6 +112,7 @@ def _evaluate_in(
     progress: bool,
     executor: str,
     ray_address: str | None,
+    threads: int | None,
 ) -> dict[str, Any]:
     """`evaluate` in the folder it holds."""
     study_name, episodes, seed, duration_s = (
@@ -119,12 +130,13 @@ def _evaluate_in(
             f"no row {unknown_rows[0]!r} in study {study_name!r}; valid rows: "
             + ", ".join(rows_of_study)
         )
+    check_episode_rows(out / "episodes.csv")
     table = EpisodeTable(out / "episodes.csv")
     rerun_keys = {task.key for task in all_tasks if task.row in rerun_rows}
     tasks = [t for t in all_tasks if t.key in rerun_keys or t.key not in table.done_keys]
     if not tasks and (out / "summary.json").is_file():
         # Nothing new: a finished study (the shipped results/ too) stays byte for byte.
-        saved = json.loads((out / "summary.json").read_text())
+        saved = _read_json(out / "summary.json")
         return saved | {"episodes_run_this_run": 0, "unchanged": True, "out": str(out)}
     (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
     options_text = json.dumps(options, indent=2) + "\n"
@@ -144,6 +156,7 @@ def _evaluate_in(
         progress=progress,
         executor=executor,
         ray_address=ray_address,
+        threads=threads,
     )
     wall_time = time.perf_counter() - start
     wanted = {task.key for task in all_tasks}
@@ -202,7 +215,7 @@ def _check_same_options(out: Path, options: dict[str, Any]) -> None:
                 "command; choose another --out"
             )
         return
-    saved = json.loads(path.read_text())
+    saved = _read_json(path)
     # More episodes per cell extend a run (the done ones are skipped); anything else
     # would mix other episodes into its table or rewrite its report with a part of it.
     changed = ", ".join(
@@ -215,6 +228,59 @@ def _check_same_options(out: Path, options: dict[str, Any]) -> None:
             f"{out} holds a run with other options ({changed}); its results stay as they "
             "are: choose another --out, or leave --out out for a folder of these options"
         )
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    """The mapping a study's JSON file holds; an EvaluationError naming it if it is
+    unreadable or damaged (the folder is then left as it is)."""
+    try:
+        values = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        values = error
+    if not isinstance(values, dict):
+        raise EvaluationError(
+            f"{path} is damaged ({values}); its study is left as it is: remove the file to "
+            "run the study again there, or choose another --out"
+        )
+    return values
+
+
+def check_episode_rows(path: Path) -> None:
+    """Raises EvaluationError naming the line of `path` (episodes.csv) that is not a
+    whole episode row: a field missing or added, a seed that is not one, a key that is
+    not its row's. A damaged row is never dropped here: which episode it was is
+    not known, and the rows are results. (A torn last row, a kill's, the table drops.)"""
+    if not path.is_file():
+        return
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise EvaluationError(f"cannot read {path}: {error}") from None
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    reader = csv.reader(text.splitlines(keepends=True))
+    header = next(reader, None)
+    if header is None:
+        return
+    for fields in reader:
+        problem = _row_problem(dict(zip(header, fields, strict=False)), len(fields), len(header))
+        if problem:
+            raise EvaluationError(
+                f"{path} line {reader.line_num} is damaged ({problem}); remove that line "
+                "(its episode then runs again) or choose another --out"
+            )
+
+
+def _row_problem(row: dict[str, str], count: int, expected: int) -> str | None:
+    if count != expected:
+        return f"{count} fields, the header has {expected}"
+    try:
+        key = f"{row['row']}|{row['column']}|{int(row['seed'])}"
+    except (KeyError, ValueError):
+        return f"seed {row.get('seed')!r} is not an integer"
+    if row.get("key") != key:
+        return f"key {row.get('key')!r} is not its row's {key!r}"
+    return None
 
 
 def _speed_section(out: Path) -> str:
@@ -273,7 +339,7 @@ def _json_safe(value: Any) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = ProgramParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--study", help="the study to run (see --list)")
@@ -288,6 +354,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--duration", type=float, help="shorten every episode (seconds)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=DEFAULT_TORCH_THREADS,
+        help=f"torch threads per worker (default {DEFAULT_TORCH_THREADS}, the threading rule)",
+    )
     parser.add_argument(
         "--executor",
         default="local",
@@ -320,6 +392,7 @@ def main(argv: list[str] | None = None) -> int:
             executor=args.executor.partition(":")[0],
             ray_address=args.executor.partition(":")[2] or None,
             rerun_rows=args.rerun,
+            threads=args.threads,
         )
     except (EvaluationError, ScenarioError, ControllerError, OutputError) as error:
         print(f"error: {error}", file=sys.stderr)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import signal
 import sys
 from collections.abc import Callable, Iterable
@@ -105,20 +106,40 @@ def run_task(task: EpisodeTask) -> tuple[dict[str, Any], dict[str, np.ndarray] |
     return row, series
 
 
-def _init_worker() -> None:
+def _init_worker(threads: int | None = None) -> None:
     from drake_metaloco.blocks.controllers import set_torch_threads
 
-    set_torch_threads(1)  # one thread per worker process: the threading rule
+    set_torch_threads(threads)  # per worker process: the threading rule, one by default
 
 
-def _init_pool_worker() -> None:
+def _init_pool_worker(main_pid: int, threads: int | None = None) -> None:
     # Ctrl-C is the main process's to handle: it terminates the pool, workers stay quiet.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _init_worker()
+    # A worker whose main process is gone ends without a word: a result it cannot send
+    # (a broken pipe) would otherwise print a traceback per worker.
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)
+    _end_with(main_pid)
+    _init_worker(threads)
 
 
-def _run_task_in_worker(task: EpisodeTask) -> tuple[dict[str, Any], dict | None]:
-    _init_worker()
+def _end_with(main_pid: int) -> None:
+    """Has the kernel end this worker (SIGTERM, silent) when the main process dies, kill -9
+    included: else it waits for tasks for ever on a queue its sibling holds open (Linux;
+    elsewhere a no-op)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != main_pid:  # it died before the call
+        os._exit(0)
+
+
+def _run_task_in_worker(
+    task: EpisodeTask, threads: int | None = None
+) -> tuple[dict[str, Any], dict | None]:
+    _init_worker(threads)
     return run_task(task)
 
 
@@ -139,8 +160,10 @@ def run_tasks(
     progress: bool = True,
     executor: str = "local",
     ray_address: str | None = None,
+    threads: int | None = None,
 ) -> None:
-    """Runs tasks and calls `done` with each row as it finishes.
+    """Runs tasks and calls `done` with each row as it finishes; each worker gives torch
+    `threads` threads (None: the threading rule's one).
 
     `local`: on `workers` processes of this machine (1: in this process). `ray`: as Ray
     tasks of one CPU each, on the cluster at `ray_address`, or on a local Ray of
@@ -159,25 +182,30 @@ def run_tasks(
         done(row)
         bar.update(1)
 
-    if executor == "ray":
-        for result in _ray_results(tasks, workers=workers, address=ray_address):
-            finish(result)
-    elif workers <= 1:
-        _init_worker()
-        for task in tasks:
-            finish(run_task(task))
-    else:
-        import multiprocessing
-
-        context = multiprocessing.get_context("fork")
-        with context.Pool(workers, initializer=_init_pool_worker) as pool:
-            for result in pool.imap_unordered(run_task, tasks):
+    try:
+        if executor == "ray":
+            for result in _ray_results(
+                tasks, workers=workers, address=ray_address, threads=threads
+            ):
                 finish(result)
-    bar.close()
+        elif workers <= 1:
+            _init_worker(threads)
+            for task in tasks:
+                finish(run_task(task))
+        else:
+            import multiprocessing
+
+            context = multiprocessing.get_context("fork")
+            pool = context.Pool(workers, _init_pool_worker, initargs=(os.getpid(), threads))
+            with pool:
+                for result in pool.imap_unordered(run_task, tasks):
+                    finish(result)
+    finally:
+        bar.close()  # before an interruption's line, not after it
 
 
 def _ray_results(
-    tasks: list[EpisodeTask], *, workers: int, address: str | None
+    tasks: list[EpisodeTask], *, workers: int, address: str | None, threads: int | None = None
 ) -> Iterable[tuple[dict[str, Any], dict | None]]:
     """Yields task results as Ray finishes them; starts (and stops) a local Ray if needed."""
     try:
@@ -199,7 +227,7 @@ def _ray_results(
             ray.init(num_cpus=workers, **options)
     try:
         remote = ray.remote(num_cpus=1, max_retries=2)(_run_task_in_worker)
-        pending = [remote.remote(task) for task in tasks]
+        pending = [remote.remote(task, threads) for task in tasks]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield ray.get(ready[0])

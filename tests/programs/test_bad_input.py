@@ -27,13 +27,34 @@ def test_a_duration_out_of_a_scenarios_range_is_refused_by_simulate_and_evaluate
 
 
 def test_zero_threads_is_refused_by_name(tmp_path, refused):
-    for program in (simulate, train):
-        line = refused(
-            program,
-            ["--threads", "0", "--out" if program is train else "--output", tmp_path / "out"],
-        )
+    out = ["--out", tmp_path / "out"]
+    for program, argv in (
+        (simulate, ["--output", tmp_path / "out"]),
+        (train, out),
+        (meta_train, ["--set", "experts=[default]", *out]),
+        (evaluate, ["--study", "expert", *out]),
+    ):
+        line = refused(program, ["--threads", "0", *argv])
         assert "--threads must be at least 1, got 0" in line
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("threads", [None, 2])
+def test_meta_train_and_evaluate_apply_the_threading_rule(tmp_path, refused, threads):
+    import torch
+
+    flags = [] if threads is None else ["--threads", threads]
+    (tmp_path / "file").write_text("")  # an --out refused after the threads are set
+    try:
+        for program, argv in (
+            (meta_train, ["--set", "experts=[default]"]),
+            (evaluate, ["--study", "expert"]),
+        ):
+            torch.set_num_threads(3)
+            refused(program, [*argv, *flags, "--out", tmp_path / "file"])
+            assert torch.get_num_threads() == (threads or 1)
+    finally:
+        torch.set_num_threads(1)
 
 
 @pytest.mark.parametrize(
@@ -165,3 +186,17 @@ def test_a_planner_too_large_for_memory_is_refused_before_it_runs(refused):
         ],
     )
     assert "make 1030000010 model rows per step; at most 1000000" in line
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("friction: 0.3", "friction must be {times_s: [...], values: [...]}, got 0.3"),
+        ("pushes: 3", "pushes must be a list of {start_s: ..., duration_s: ..., force_N: [...]"),
+        ("duration_s: abc", "duration_s must be a number, got 'abc'"),
+        ("frction: 1", "unknown field 'frction'; valid fields: description, controller"),
+    ],
+)
+def test_a_scenario_text_names_the_field_and_the_shape_it_takes(refused, text, message):
+    argv = ["--scenario-text", text, "--no-replay", "--duration", "0.04"]
+    assert f"invalid scenario 'default' in --scenario-text: {message}" in refused(simulate, argv)

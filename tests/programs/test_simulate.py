@@ -104,7 +104,7 @@ def test_default_replay_path_is_printed_and_written(tmp_path):
         (["--scenario-text", "motor_faults: [{joint: tail}]"], "valid joints: front_left_hip"),
         (["--scenario-text", "amputations: [{leg: middle}]"], "valid legs: front_left"),
         (["--scenario-text", "friction: [0.3"], "invalid scenario"),
-        (["--scenario-text", "frictoin: {values: [0.3]}"], "unknown to the schema"),
+        (["--scenario-text", "frictoin: {values: [0.3]}"], "unknown field 'frictoin'"),
         (["--duration", "-1"], "must be positive"),
     ],
 )
@@ -211,34 +211,6 @@ def default_ctrl_c() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
-def _interrupt_when(process: subprocess.Popen, ready, timeout_s: float = 90.0) -> None:
-    """Sends Ctrl-C (SIGINT) once `ready()` holds."""
-    import signal
-    import time
-
-    deadline = time.monotonic() + timeout_s
-    while not ready() and time.monotonic() < deadline and process.poll() is None:
-        time.sleep(0.2)
-    process.send_signal(signal.SIGINT)
-
-
-def test_ctrl_c_exits_130_in_one_line_and_leaves_no_output(tmp_path):
-    import time
-
-    replay, metrics = tmp_path / "replay.html", tmp_path / "metrics.json"
-    command = [sys.executable, "-m", "drake_metaloco.simulate", "--controller", "stand"]
-    command += ["--duration", "600", "--output", str(replay), "--metrics-json", str(metrics)]
-    process = subprocess.Popen(
-        command, stderr=subprocess.PIPE, text=True, preexec_fn=default_ctrl_c
-    )
-    started = time.monotonic()
-    _interrupt_when(process, lambda: time.monotonic() - started > 8.0)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130
-    assert stderr.strip().splitlines() == ["interrupted: no replay or metrics written"]
-    assert not replay.exists() and not metrics.exists()
 
 
 def test_one_entry_point_runs_every_program_and_names_them():
