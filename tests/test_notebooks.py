@@ -21,7 +21,9 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
         resources={"metadata": {"path": str(tmp_path)}},
     ).execute()
     if "StaticHtml" in path.read_text():
-        assert list(tmp_path.glob("*.html")), "the notebook should have saved its replay"
+        assert list(tmp_path.glob("outputs/*.html")), "the notebook should have saved its replay"
+    # Its outputs go to outputs/, never among the notebooks.
+    assert not [p for p in tmp_path.iterdir() if p.is_file()], "outputs outside outputs/"
 
 
 def test_there_are_notebooks():
