@@ -1,6 +1,9 @@
-# python -m drake_metaloco.train --recipe recipes/experts/default_pushed_wide.yaml --out models/learned/experts/default_pushed_wide
+# Tried (2026-12-16, not shipped): python -m drake_metaloco.train --recipe recipes/tried/default_pushed_wide.yaml --out runs/default_pushed_wide
 # The default expert fine-tuned on pushes (push_training) in a hip-roll box three times as wide
 # (0.3 rad against 0.1): room to step out sideways after a push from the side.
+# Result: stopped after 84 of 150 MPC episodes; survival per block of 10 MPC episodes (three
+# random 8-16 N pushes each) 20 40 20 30 40 50 60 20 %, against 30 30 20 20 40 30 40 40 % for the
+# 0.1 rad box (default_pushed) at the same episodes: the wider box did not survive more pushes.
 condition: push_training
 episodes: 150
 random_episodes: 1
