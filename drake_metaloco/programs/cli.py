@@ -51,7 +51,13 @@ def run_program(module: str, argv: list[str] | None = None) -> int:
 
 class ProgramParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line, "error: ...", as a program's own
-    refusals are (argparse prints the whole usage first)."""
+    refusals are (argparse prints the whole usage first), and whose usage names the
+    command a user types: `module` (the program's `__name__`) gives
+    `python -m drake_metaloco.NAME`."""
+
+    def __init__(self, *args, module: str, **kwargs) -> None:
+        kwargs.setdefault("prog", f"python -m drake_metaloco.{module.rsplit('.', 1)[-1]}")
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D102 (argparse's)
         self.exit(2, f"error: {message} (--help lists the options)\n")

@@ -371,7 +371,7 @@ def _run_recipe(recipe: MetaTrainingRecipe, out: Path) -> tuple[dict[str, Any], 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = recipe_parser(__doc__, "meta-training", "reptile.outer_iterations=20000")
+    parser = recipe_parser(__name__, __doc__, "meta-training", "reptile.outer_iterations=20000")
     parser.add_argument(
         "--threads",
         type=int,

@@ -29,9 +29,11 @@ class RecipeError(ValueError):
     """A recipe file or override that cannot be read, or names an unknown setting."""
 
 
-def recipe_parser(doc: str, what: str, example: str) -> argparse.ArgumentParser:
-    """The command line of a program run by a recipe: --recipe, --set and --out."""
-    parser = ProgramParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+def recipe_parser(module: str, doc: str, what: str, example: str) -> argparse.ArgumentParser:
+    """The command line of the program `module` run by a recipe: --recipe, --set, --out."""
+    parser = ProgramParser(
+        module=module, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--recipe", type=Path, help=f"a {what} recipe (YAML; see recipes/)")
     parser.add_argument(
         "--set",

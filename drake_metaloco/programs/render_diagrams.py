@@ -38,8 +38,10 @@ def render_scenario_svg(scenario_name: str, controller: str | None = None) -> by
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = ProgramParser(description=__doc__)
-    parser.add_argument("--out", type=Path, default=Path("diagrams"))
+    parser = ProgramParser(module=__name__, description=__doc__)
+    parser.add_argument(
+        "--out", type=Path, default=Path("diagrams"), help="where the SVGs go (default diagrams/)"
+    )
     args = parser.parse_args(argv)
     try:
         check_output_folder(args.out)

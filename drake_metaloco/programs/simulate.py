@@ -191,7 +191,7 @@ def _summary(metrics: dict) -> str:
 
 def _parser() -> argparse.ArgumentParser:
     parser = ProgramParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        module=__name__, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--scenario", default="default", help="scenario name (see --list)")
     parser.add_argument("--scenario-file", type=Path, help="YAML file of named scenarios")
@@ -202,7 +202,9 @@ def _parser() -> argparse.ArgumentParser:
         f"{DEFAULT_CONTROLLER})",
     )
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--seed", type=int, default=0, help="the episode's seed: random draws, pushes, losses"
+    )
     parser.add_argument("--output", type=Path, help="replay HTML path (default outputs/…)")
     parser.add_argument("--no-replay", action="store_true", help="do not record a replay")
     parser.add_argument("--metrics-json", type=Path, help="write the metrics here")

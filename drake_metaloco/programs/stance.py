@@ -215,7 +215,7 @@ def _feet_down(joint_positions: np.ndarray, missing_leg: str, base_height: float
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = ProgramParser(description=__doc__.split("\n\n")[0])
+    parser = ProgramParser(module=__name__, description=__doc__.split("\n\n")[0])
     parser.add_argument("--leg", required=True, help=", ".join(robot.LEG_NAMES))
     args = parser.parse_args(argv)
     if args.leg not in robot.LEG_NAMES:

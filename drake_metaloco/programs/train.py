@@ -431,7 +431,7 @@ def _train(config: TrainingConfig, out: Path, *, resume: bool, progress: bool) -
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = recipe_parser(__doc__, "training", "episodes=100 or mpc.planner=icem")
+    parser = recipe_parser(__name__, __doc__, "training", "episodes=100 or mpc.planner=icem")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     return parser
 

@@ -340,19 +340,24 @@ def _json_safe(value: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     parser = ProgramParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        module=__name__, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--study", help="the study to run (see --list)")
     parser.add_argument("--list", action="store_true", help="list the studies and exit")
     parser.add_argument("--episodes", type=int, help="episodes per cell (default: the paper's)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--seed", type=int, default=0, help="episode seeds start at 10000 + 1000 × SEED"
+    )
     parser.add_argument(
         "--out",
         type=Path,
         help="output directory (default results/STUDY, or results/STUDY-OPTIONS for other "
         "--episodes/--seed/--duration)",
     )
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    workers = min(2, os.cpu_count() or 1)
+    parser.add_argument(
+        "--workers", type=int, default=workers, help=f"episodes run at once (default {workers})"
+    )
     parser.add_argument("--duration", type=float, help="shorten every episode (seconds)")
     parser.add_argument(
         "--threads",

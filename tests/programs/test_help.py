@@ -1,0 +1,48 @@
+"""Every program's --help: the command a user types, and help text for every flag."""
+
+import contextlib
+import importlib
+import io
+
+import pytest
+
+from drake_metaloco.programs.cli import ProgramParser
+
+PROGRAMS = {
+    "simulate": "drake_metaloco.programs.simulate",
+    "train": "drake_metaloco.programs.train",
+    "meta_train": "drake_metaloco.programs.meta_train",
+    "evaluate": "drake_metaloco.studies.evaluate",
+    "stance": "drake_metaloco.programs.stance",
+    "render_diagrams": "drake_metaloco.programs.render_diagrams",
+}
+
+
+class _ParsedError(Exception):
+    pass
+
+
+def _parser(module: str, monkeypatch) -> ProgramParser:
+    """The parser the program's main builds (caught when it parses)."""
+    built = []
+
+    def capture(self, *args, **kwargs):
+        built.append(self)
+        raise _ParsedError
+
+    monkeypatch.setattr(ProgramParser, "parse_args", capture)
+    with pytest.raises(_ParsedError):
+        importlib.import_module(module).main([])
+    monkeypatch.undo()
+    return built[0]
+
+
+@pytest.mark.parametrize("name", list(PROGRAMS))
+def test_help_names_the_command_and_explains_every_flag(name, monkeypatch):
+    parser = _parser(PROGRAMS[name], monkeypatch)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    assert out.getvalue().startswith(f"usage: python -m drake_metaloco.{name} ")
+    for action in parser._actions:
+        assert action.help, f"{name} {action.option_strings} has no help text"
