@@ -46,7 +46,10 @@ PUSH_DIRECTIONS = {
     "from the right": (0.0, 1.0),
     "from behind": (1.0, 0.0),
 }
-PUSH_ROWS = (("default expert", DEFAULT_EXPERT),)
+PUSH_ROWS = (
+    ("default expert", DEFAULT_EXPERT),
+    ("default expert fine-tuned on pushes", "expert:default_pushed"),
+)
 
 
 def single_push_text(direction: str) -> str:
@@ -100,9 +103,22 @@ def _push_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
 
 #: The experts told of the loss (they read the amputation block's `amputated` output),
 #: each losing the leg it was trained for.
-TOLD_ROWS = (
-    ("told expert, front right", "expert:leg_loss_front_right", ("front_right",)),
-    ("told expert, rear left", "expert:leg_loss_rear_left", ("rear_left",)),
+#: The planner the told experts survive with: iCEM 200 × 2 × H 20 (8 000 model rows per
+#: step, chosen on seeds 17000-17009: front right 9 of 10 against 6 with the shipped
+#: 100 × 1 and 5 with 200 × 1; rear left 10 of 10).
+TOLD_PLANNER = "?population=200&iterations=2"
+TOLD_ROWS = tuple(
+    row
+    for leg, side in (("front_right", "front right"), ("rear_left", "rear left"))
+    for row in (
+        (f"told expert, {side}", f"expert:leg_loss_{leg}", (leg,)),
+        (f"told expert, {side}, iCEM 200 × 2", f"expert:leg_loss_{leg}{TOLD_PLANNER}", (leg,)),
+        (
+            f"told expert trained longer, {side}, iCEM 200 × 2",
+            f"expert:leg_loss_{leg}_long{TOLD_PLANNER}",
+            (leg,),
+        ),
+    )
 )
 
 

@@ -1,8 +1,9 @@
 # python -m drake_metaloco.train --recipe recipes/experts/default_pushed.yaml --out models/learned/experts/default_pushed
 # The default expert fine-tuned on pushes: 8-16 N at random times and directions (push_training),
-# its own data kept, planned with the shipped iCEM.
+# its own data kept, planned with the shipped iCEM. Run first with episodes: 100, then extended
+# with --set episodes=250 (the same run, continued); this file is the resolved recipe.
 condition: push_training
-episodes: 100
+episodes: 250
 random_episodes: 1
 episode_duration_s: 10.0
 seed: 21
