@@ -13,6 +13,7 @@ nav:
   - Training and recipes: training.md
   - Meta-learning: meta-learning.md
   - Three legs: three-legs.md
+  - Sudden events: sudden-events.md
   - Results: results.md
   - Studies: studies.md
   - Building your own diagram: build-your-own-diagram.md
