@@ -39,7 +39,7 @@ from drake_metaloco.programs.artifacts import (
 )
 from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.scenario import ScenarioError, check_duration
-from drake_metaloco.studies.registry import STUDIES, get_study
+from drake_metaloco.studies.registry import STUDIES, get_study, seeds
 from drake_metaloco.studies.runner import (
     SERIES_DIR,
     EvaluationError,
@@ -170,7 +170,7 @@ def _evaluate_in(
     summary["episodes_run_this_run"] = len(tasks)
     report = (
         f"# Study `{study_name}`\n\n{study.description}.\n\n"
-        f"{episodes} episodes per cell, seeds from {seed}; success = the whole episode "
+        f"{_episodes_line(episodes, seed, duration_s)} Success = the whole episode "
         "without |roll| or |pitch| > π/4. Produced by\n\n"
         f"    python -m drake_metaloco.evaluate --study {study_name} --episodes {episodes} "
         f"--seed {seed}{f' --duration {duration_s:g}' if duration_s else ''} --out {out}\n\n"
@@ -185,6 +185,20 @@ def _evaluate_in(
     atomic_write_text(out / "report.md", report)
     atomic_write_text(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
     return summary | {"out": str(out)}
+
+
+def _episodes_line(episodes: int, seed: int, duration_s: float | None) -> str:
+    """How many episodes each cell holds, their seeds, and a shortened run said as such."""
+    first, last = seeds(seed, episodes)[0], seeds(seed, episodes)[-1]
+    cells = "1 episode per cell" if episodes == 1 else f"{episodes} episodes per cell"
+    seed_text = f"seed {first}" if episodes == 1 else f"seeds {first}–{last}"
+    line = f"{cells}, {seed_text}."
+    if duration_s:
+        line += (
+            f" **Shortened run:** episodes of {duration_s:g} s, not the scenarios' own "
+            "(the paper's figures are of 10 s episodes)."
+        )
+    return line
 
 
 OPTIONS_FILE = "study.json"

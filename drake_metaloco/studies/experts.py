@@ -24,6 +24,7 @@ from drake_metaloco.studies.stats import (
     cell_summary,
     format_cell,
     format_distance,
+    format_mean_std,
     format_success,
     group_rows,
     mean_std,
@@ -88,7 +89,7 @@ def _ablation_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[s
         s = summary[label]
         lines.append(
             f"| {label} | {format_success(s)} | {format_distance(s)} | {paper[label][0]} | "
-            f"{jerk[0]:.3g} ± {jerk[1]:.2g} | {paper[label][1]} |"
+            f"{format_mean_std(jerk, len(cell), '.3g', '.2g')} | {paper[label][1]} |"
         )
     if len(summary) == 2:
         groups = group_rows(rows)

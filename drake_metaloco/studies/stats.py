@@ -50,11 +50,21 @@ def format_success(summary: dict[str, Any]) -> str:
     return f"{summary['success_rate'] * 100:.0f} %"
 
 
+def format_mean_std(
+    mean_and_std: tuple[float, float], episodes: int, spec: str, spread_spec: str = "", unit=""
+) -> str:
+    """ "mean ± std unit" over a cell's episodes; one episode has no spread to show."""
+    mean, std = mean_and_std
+    unit = f" {unit}" if unit else ""
+    if episodes == 1:
+        return f"{mean:{spec}}{unit} (one episode)"
+    return f"{mean:{spec}} ± {std:{spread_spec or spec}}{unit}"
+
+
 def format_distance(summary: dict[str, Any]) -> str:
-    """Mean ± standard deviation over the cell's episodes; one episode has no spread."""
-    if summary.get("episodes") == 1:
-        return f"{summary['distance_mean_m']:.2f} m (one episode)"
-    return f"{summary['distance_mean_m']:.2f} ± {summary['distance_std_m']:.2f} m"
+    """Mean ± standard deviation of the distance over the cell's episodes."""
+    spread = (summary["distance_mean_m"], summary["distance_std_m"])
+    return format_mean_std(spread, summary.get("episodes", 2), ".2f", unit="m")
 
 
 def format_cell(summary: dict[str, Any]) -> str:

@@ -33,6 +33,7 @@ from drake_metaloco.studies.stats import (
     cell_summary,
     format_cell,
     format_distance,
+    format_mean_std,
     format_success,
     grid_cell,
     group_rows,
@@ -78,7 +79,8 @@ def _amputation_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
         summary[label] = cell_summary(cell) | {"time_up_mean_s": up[0], "time_up_std_s": up[1]}
         paper = PAPER_THREE_LEGS if label.endswith("(amputation expert)") else "—"
         lines.append(
-            f"| {label} | {format_cell(summary[label])} | {up[0]:.1f} ± {up[1]:.1f} | {paper} |"
+            f"| {label} | {format_cell(summary[label])} | {format_mean_std(up, len(cell), '.1f')} "
+            f"| {paper} |"
         )
     bar_plot(summary, out / "distance_on_three_legs.png", "front-right lower leg missing, 10 s")
     return "\n".join(lines), summary

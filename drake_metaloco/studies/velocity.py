@@ -15,6 +15,7 @@ from drake_metaloco.studies.stats import (
     Rows,
     cell_summary,
     format_distance,
+    format_mean_std,
     format_success,
     mean_std,
     one_row_cells,
@@ -42,7 +43,7 @@ def _velocity_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
         summary[scenario] = cell_summary(cell) | {"velocity_rmse_std_mps": rmse[1]}
         s = summary[scenario]
         lines.append(
-            f"| {scenario} | {format_success(s)} | {rmse[0]:.3f} ± {rmse[1]:.3f} | "
+            f"| {scenario} | {format_success(s)} | {format_mean_std(rmse, len(cell), '.3f')} | "
             f"{format_distance(s)} |"
         )
     lines.append(f"\n{PAPER_VELOCITY}; the model was trained at 0.5 m/s only, as the paper's.")

@@ -86,3 +86,11 @@ def test_a_run_with_other_options_never_rewrites_a_results_folder(tmp_path, velo
     assert default_output("expert", 3, 5, 2.0, 10) == Path(
         "results/expert-episodes3-seed5-duration2"
     )
+
+
+def test_a_report_names_its_seeds_and_labels_a_shortened_run(tmp_path, velocity_study):
+    velocity_study(tmp_path / "one", episodes=1)
+    report = (tmp_path / "one" / "report.md").read_text()
+    assert "1 episode per cell, seed 10000." in report and "1 episodes" not in report
+    assert "**Shortened run:** episodes of 0.3 s" in report
+    assert "± 0.00" not in report
