@@ -130,6 +130,8 @@ def default_mpc_config(
     stance_after_loss: Sequence[float] | None = None,
 ) -> MpcConfig:
     """The MPC that training uses unless told otherwise (see the README for why)."""
+    if not isinstance(planner, str):  # before the look-up: a list is not even hashable
+        raise TrainingError(f"mpc.planner must be a name, got {planner!r}")
     if planner not in PLANNER_BUDGETS:
         raise TrainingError(f"unknown planner {planner!r}; valid: {', '.join(PLANNER_BUDGETS)}")
     try:

@@ -74,6 +74,7 @@ def test_meta_train_and_evaluate_apply_the_threading_rule(tmp_path, refused, thr
         ("epochs_per_episode=true", "epochs_per_episode must be an integer, got True"),
         ("condition=3", "condition must be a name, got 3"),
         ("init_from=[a]", "init_from must be a name or null, got ['a']"),
+        ("mpc.planner=[]", "mpc.planner must be a name, got []"),  # found by test_fuzz
     ],
 )
 def test_every_training_recipe_field_is_checked_by_name(tmp_path, refused, setting, message):

@@ -96,9 +96,12 @@ def test_killed_study_workers_end_without_a_traceback(tmp_path):
 
     process = _study_in_workers(tmp_path)
     os.kill(process.pid, signal.SIGKILL)
-    # EOF once every worker has ended: they hold the pipe (before, they waited for ever).
-    stderr = process.stderr.read()
-    process.wait(timeout=10)
+    # The output ends once every worker has ended: they hold the pipe.
+    try:
+        _, stderr = process.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)  # its workers: their own process group
+        pytest.fail("the workers outlived their main process (they wait for tasks for ever)")
     assert "Traceback" not in stderr and "BrokenPipe" not in stderr, stderr[-3000:]
 
 

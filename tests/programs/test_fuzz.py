@@ -1,0 +1,277 @@
+"""Fuzzed bad input: for generated bad values of every program's flags, controller options
+and recipe fields, the program exits 2 with one line, no traceback, and leaves nothing
+behind. The programs' main(argv) runs in-process; about a minute in all (EXAMPLES)."""
+
+import contextlib
+import dataclasses
+import io
+import math
+import os
+import string
+import tempfile
+import typing
+from pathlib import Path
+
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from drake_metaloco.learning.meta.adaptation import AdaptationConfig
+from drake_metaloco.learning.meta.reptile import ReptileConfig
+from drake_metaloco.learning.planning.mpc_config import MpcConfig
+from drake_metaloco.programs import meta_train, simulate, train
+from drake_metaloco.programs.meta_train import MetaTrainingRecipe
+from drake_metaloco.programs.train_recipe import MAX_TRAINING_SEED, TrainingConfig
+from drake_metaloco.studies import evaluate
+
+#: Examples per test: the suite's fuzzing tries the sum of these per run (see the report).
+EXAMPLES = {"flags": 500, "training": 1000, "meta_training": 1000, "controllers": 300, "study": 500}
+
+
+def fuzz(examples: int) -> settings:
+    """No deadline (a controller loads in a variable time), no example database (CI)."""
+    return settings(
+        max_examples=examples,
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow],
+        database=None,
+    )
+
+
+def refused_leaving_nothing(program, argv: list[str]) -> str:
+    """Runs `program.main(argv)` in an empty folder (--out and any default output in it):
+    asserts exit 2, one line "error: ...", no traceback and the folder still empty."""
+    with tempfile.TemporaryDirectory() as folder:
+        argv = [arg.replace("{OUT}", str(Path(folder) / "out")) for arg in argv]
+        stderr = io.StringIO()
+        with (
+            contextlib.chdir(folder),
+            contextlib.redirect_stderr(stderr),
+            contextlib.redirect_stdout(io.StringIO()),
+        ):
+            try:
+                code = program.main(argv)
+            except SystemExit as exit:  # argparse's refusals
+                code = exit.code
+        lines = stderr.getvalue().strip().splitlines()
+        assert code == 2, (argv, code, lines)
+        assert len(lines) == 1 and lines[0].startswith("error: "), (argv, lines)
+        assert "Traceback" not in lines[0]
+        assert os.listdir(folder) == [], (argv, os.listdir(folder))
+    return lines[0]
+
+
+# Values ---------------------------------------------------------------------------------
+
+LETTERS = st.text(string.ascii_lowercase, min_size=1, max_size=8).map(lambda text: "x" + text)
+NON_FINITE = st.sampled_from([math.nan, math.inf, -math.inf])
+FRACTIONAL = st.floats(-1e6, 1e6).filter(lambda value: not value.is_integer())
+ANYTHING = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    LETTERS,
+    st.lists(st.integers(), max_size=3),
+    st.dictionaries(LETTERS, st.integers(), max_size=2),
+)
+
+
+def _fits(value, hint) -> bool:
+    """Whether `value` is of the annotation `hint`: the test's own reading of the types."""
+    options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union,) else ()
+    if options or str(type(hint)) == "<class 'types.UnionType'>":
+        return any(_fits(value, option) for option in typing.get_args(hint))
+    if hint is type(None):
+        return value is None
+    if typing.get_origin(hint) is typing.Literal:
+        return value in typing.get_args(hint) and isinstance(value, str)
+    if hint is bool:
+        return type(value) is bool
+    if hint is int:
+        return type(value) is int
+    if hint is float:
+        return type(value) in (int, float) and math.isfinite(value)
+    if hint is str:
+        return type(value) is str
+    if typing.get_origin(hint) is list:
+        return type(value) is list and all(_fits(v, typing.get_args(hint)[0]) for v in value)
+    return True  # a type this test does not generate for
+
+
+def _typed_fields(schema, prefix: str = "", skip: tuple[str, ...] = ()) -> dict[str, object]:
+    hints = typing.get_type_hints(schema)
+    return {
+        prefix + field.name: hints[field.name]
+        for field in dataclasses.fields(schema)
+        if field.init and field.name not in skip
+    }
+
+
+#: Every recipe field a generated value of the wrong type is tried on.
+TRAINING_FIELDS = _typed_fields(TrainingConfig, skip=("mpc",)) | _typed_fields(
+    MpcConfig,
+    "mpc.",
+    skip=("planner_options", "reward_options", "action_half_range", "nominal_joint_positions")
+    + ("stance_after_loss",),
+)
+META_FIELDS = (
+    _typed_fields(MetaTrainingRecipe, skip=("reptile", "adaptation", "planner_options"))
+    | _typed_fields(ReptileConfig, "reptile.")
+    | _typed_fields(AdaptationConfig, "adaptation.")
+)
+
+#: Ranges the training recipe states (TrainingConfig.__post_init__): values outside.
+TRAINING_RANGES = {
+    "episodes": (0, 100_000),
+    "random_episodes": (1, 100_000),
+    "seed": (0, MAX_TRAINING_SEED),
+    "epochs_per_episode": (1, 10_000),
+    "batch_size": (1, 1_000_000),
+}
+
+
+@st.composite
+def bad_field(draw, fields: dict[str, object]) -> tuple[str, object]:
+    name = draw(st.sampled_from(sorted(fields)))
+    value = draw(ANYTHING.filter(lambda value: not _fits(value, fields[name])))
+    return name, value
+
+
+@st.composite
+def out_of_range(draw) -> tuple[str, object]:
+    name = draw(st.sampled_from(sorted(TRAINING_RANGES)))
+    low, high = TRAINING_RANGES[name]
+    return name, draw(st.one_of(st.integers(max_value=low - 1), st.integers(min_value=high + 1)))
+
+
+def yaml_text(value) -> str:
+    """`value` as --set writes it (YAML in one line)."""
+    return yaml.safe_dump(value, default_flow_style=True).removesuffix("\n...\n").strip()
+
+
+# Recipes --------------------------------------------------------------------------------
+
+
+@fuzz(EXAMPLES["training"])
+@given(st.one_of(bad_field(TRAINING_FIELDS), out_of_range()))
+def test_a_bad_training_recipe_field_is_refused_by_name(setting):
+    name, value = setting
+    line = refused_leaving_nothing(train, ["--set", f"{name}={yaml_text(value)}", "--out", "{OUT}"])
+    assert name.rpartition(".")[2] in line or "scenario" in line, line
+
+
+@fuzz(EXAMPLES["meta_training"])
+@given(bad_field(META_FIELDS))
+def test_a_bad_meta_training_recipe_field_is_refused_by_name(setting):
+    name, value = setting
+    argv = ["--set", "experts=[default]", "--set", f"{name}={yaml_text(value)}", "--out", "{OUT}"]
+    line = refused_leaving_nothing(meta_train, argv)
+    assert name.rpartition(".")[2] in line or "expert" in line, line
+
+
+# Flags ----------------------------------------------------------------------------------
+
+BAD_DURATIONS = st.one_of(
+    st.floats(max_value=0.0), st.floats(min_value=3600.001), NON_FINITE, LETTERS
+).map(str)
+BAD_COUNTS = st.one_of(st.integers(max_value=0), LETTERS, FRACTIONAL).map(str)
+BAD_SEEDS = st.one_of(st.integers(max_value=-1), st.integers(min_value=2**31), LETTERS).map(str)
+
+SIMULATE_FLAGS = {
+    "--duration": BAD_DURATIONS,
+    "--seed": BAD_SEEDS,
+    "--threads": BAD_COUNTS,
+    "--scenario": LETTERS,
+    "--controller": st.one_of(
+        LETTERS, LETTERS.map("expert:".__add__), LETTERS.map("meta:".__add__)
+    ),
+}
+
+
+@fuzz(EXAMPLES["flags"])
+@given(
+    st.sampled_from(sorted(SIMULATE_FLAGS)).flatmap(
+        lambda f: st.tuples(st.just(f), SIMULATE_FLAGS[f])
+    )
+)
+def test_a_bad_simulate_flag_is_refused(flag_value):
+    flag, value = flag_value
+    argv = ["--controller", "stand", "--no-replay", "--duration", "0.04", f"{flag}={value}"]
+    refused_leaving_nothing(simulate, argv)
+
+
+STUDY_FLAGS = {
+    "--study": LETTERS,
+    "--episodes": BAD_COUNTS,
+    "--seed": st.one_of(st.integers(max_value=-1), st.integers(min_value=1_000_001), LETTERS).map(
+        str
+    ),
+    "--workers": BAD_COUNTS,
+    "--duration": BAD_DURATIONS,
+    "--executor": LETTERS,
+    "--threads": BAD_COUNTS,
+    "--rerun": LETTERS,
+}
+
+
+@fuzz(EXAMPLES["study"])
+@given(
+    st.sampled_from(sorted(STUDY_FLAGS)).flatmap(lambda f: st.tuples(st.just(f), STUDY_FLAGS[f]))
+)
+def test_a_bad_evaluate_flag_is_refused(flag_value):
+    flag, value = flag_value
+    argv = ["--study", "expert", "--episodes", "1", "--out", "{OUT}", f"{flag}={value}"]
+    refused_leaving_nothing(evaluate, argv)
+
+
+# Controller options ----------------------------------------------------------------------
+
+# The shipped expert's planner (iCEM) and the meta adapter: each option's bad values.
+INTEGERS_FROM = {"horizon": 1, "population": 2, "iterations": 1, "window": 1, "inner_steps": 0}
+FLOATS_IN = {  # (low, high, low included, high included)
+    "discount": (0.0, 1.0, False, True),
+    "elite_fraction": (0.0, 1.0, False, True),
+    "keep_elite_fraction": (0.0, 1.0, True, True),
+    "momentum": (0.0, 1.0, True, False),
+    "noise_exponent": (0.0, math.inf, True, True),
+    "population_decay": (1.0, math.inf, True, True),
+    "learning_rate": (0.0, math.inf, False, True),
+    "temperature": (0.0, math.inf, False, True),
+    "switch_probability": (0.0, 1.0, False, True),
+}
+FLAGS = ("stop_at_predicted_fall", "return_mean_elites", "adapt_weights", "choose_condition")
+ADAPTER = {"window", "inner_steps", "learning_rate", "temperature", "switch_probability"}
+ADAPTER |= {"adapt_weights", "choose_condition"}
+
+
+def _bad_option_values(key: str):
+    wrong_type = st.one_of(LETTERS, st.just("[1]"), st.just("{}"))
+    if key in INTEGERS_FROM:
+        low = INTEGERS_FROM[key]
+        return st.one_of(wrong_type, st.integers(max_value=low - 1).map(str), FRACTIONAL.map(repr))
+    if key in FLAGS:
+        return st.one_of(wrong_type, st.integers().map(str))
+    low, high, low_in, high_in = FLOATS_IN[key]
+    below = st.floats(max_value=low, exclude_max=low_in, allow_nan=False)
+    above = (
+        st.floats(min_value=high, exclude_min=high_in, allow_nan=False)
+        if high < math.inf
+        else st.nothing()
+    )
+    return st.one_of(
+        wrong_type, st.sampled_from(["NaN", "Infinity"]), below.map(repr), above.map(repr)
+    )
+
+
+OPTIONS = sorted(INTEGERS_FROM.keys() | FLOATS_IN.keys() | set(FLAGS))
+
+
+@fuzz(EXAMPLES["controllers"])
+@given(st.sampled_from(OPTIONS).flatmap(lambda k: st.tuples(st.just(k), _bad_option_values(k))))
+def test_a_bad_controller_option_is_refused_by_name(option):
+    key, value = option
+    controller = "meta:four_conditions" if key in ADAPTER else "expert:default"
+    argv = ["--controller", f"{controller}?{key}={value}", "--no-replay", "--duration", "0.04"]
+    line = refused_leaving_nothing(simulate, argv)
+    assert key in line or "model rows per step" in line, line
