@@ -47,7 +47,7 @@ STARTING = ["interrupted: stopped while starting; nothing written"]
         (["drake_metaloco.simulate", "--no-replay"], "pydrake.systems.framework"),
         (["drake_metaloco", "train", "--out", "run"], "pydrake.multibody.plant"),
         (["drake_metaloco.meta_train", "--set", "experts=[default]", "--out", "m"], "torch"),
-        (["drake_metaloco.evaluate", "--study", "expert", "--out", "s"], "drake_metaloco.scenario"),
+        (["drake_metaloco.evaluate", "--study", "expert", "--out", "s"], "torch._C"),
         (["drake_metaloco.stance", "--leg", "front_left"], "pydrake.geometry"),
     ],
 )

@@ -18,7 +18,7 @@ from drake_metaloco.learning.planning import make_planner
 from drake_metaloco.learning.planning.planners import Planner
 from drake_metaloco.learning.planning.reward import StateIndices, WalkingReward
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, ConstrainedActionSampler
-from drake_metaloco.programs.recipes import RecipeError, check_range, check_types
+from drake_metaloco.learning.settings import RecipeError, check_range, check_types
 
 #: Model rows one control step may evaluate (candidates × horizon × iterations): the
 #: shipped planners use 1 000 to 10 000; beyond this a step's tensors outgrow memory.
