@@ -3,7 +3,6 @@ mid-walk by an expert told of the loss (the upper bound for the meta controller)
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +31,7 @@ from drake_metaloco.studies.stats import (
 from drake_metaloco.studies.three_legs import (
     META_THREE_LEGS,
     late_leg_loss_time_s,
-    leg_loss_report,
-    leg_loss_tasks,
+    leg_loss_study,
 )
 
 PUSH_FORCE_N = 15.0
@@ -210,19 +208,13 @@ register(
         _all_at_once_tasks,
         _all_at_once_report,
     ),
-    Study(
+    leg_loss_study(
         "leg_loss_told",
         "the upper bound: experts told of the loss when it happens, losing their leg at 1–8 s",
-        10,
-        functools.partial(
-            leg_loss_tasks, TOLD_ROWS, loss_time=late_leg_loss_time_s, no_damage=False
-        ),
-        functools.partial(
-            leg_loss_report,
-            labels=[label for label, _, _ in TOLD_ROWS],
-            loss_time=late_leg_loss_time_s,
-            times_text="1.0–8.0 s",
-        ),
+        TOLD_ROWS,
+        late_leg_loss_time_s,
+        "1.0–8.0 s",
+        no_damage=False,
     ),
     Study(
         "pushes",

@@ -212,6 +212,30 @@ def leg_loss_report(
 LEG_LOSS_ROWS = ((LEG_LOSS_LABEL, META_THREE_LEGS, LEGS),)
 
 
+def leg_loss_study(
+    name: str,
+    description: str,
+    rows: Sequence[tuple[str, str, Sequence[str]]],
+    loss_time: LossTime,
+    times_text: str,
+    *,
+    no_damage: bool = True,
+) -> Study:
+    """A study of `rows` losing their legs at `loss_time(seed)` (said as `times_text`)."""
+    return Study(
+        name,
+        description,
+        10,
+        functools.partial(leg_loss_tasks, rows, loss_time=loss_time, no_damage=no_damage),
+        functools.partial(
+            leg_loss_report,
+            labels=[label for label, _, _ in rows],
+            loss_time=loss_time,
+            times_text=times_text,
+        ),
+    )
+
+
 def _around_the_loss(
     cell: Rows, out: Path, names: list[str], loss_time: LossTime
 ) -> tuple[list[float], list[float], list[str]]:
@@ -345,30 +369,20 @@ register(
         _any_leg_tasks,
         _any_leg_report,
     ),
-    Study(
+    leg_loss_study(
         "leg_loss",
         "a lower leg lost at 2–6 s of a walk on four legs: the three-legs meta-model "
         "recognising the loss and walking on",
-        10,
-        functools.partial(leg_loss_tasks, LEG_LOSS_ROWS, loss_time=leg_loss_time_s),
-        functools.partial(
-            leg_loss_report,
-            labels=[LEG_LOSS_LABEL],
-            loss_time=leg_loss_time_s,
-            times_text="2.0–6.0 s",
-        ),
+        LEG_LOSS_ROWS,
+        leg_loss_time_s,
+        "2.0–6.0 s",
     ),
-    Study(
+    leg_loss_study(
         "leg_loss_late",
         "as leg_loss, with the loss at 1–8 s: early in the walk and late",
-        10,
-        functools.partial(leg_loss_tasks, LEG_LOSS_ROWS, loss_time=late_leg_loss_time_s),
-        functools.partial(
-            leg_loss_report,
-            labels=[LEG_LOSS_LABEL],
-            loss_time=late_leg_loss_time_s,
-            times_text="1.0–8.0 s",
-        ),
+        LEG_LOSS_ROWS,
+        late_leg_loss_time_s,
+        "1.0–8.0 s",
     ),
     Study(
         "mirror_lateral_force",
