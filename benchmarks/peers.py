@@ -1,25 +1,28 @@
-"""Model-free peers on the same task: stable-baselines3's SAC and PPO on the Gymnasium
-environment (`drake_metaloco/SpotMicro-v0`), at equal transitions, beside our expert.
+"""Peers on the same task, by their own libraries: stable-baselines3's SAC and PPO on the
+Gymnasium environment (`drake_metaloco/SpotMicro-v0`), at equal transitions, beside our
+expert's training.
 
     pip install -e ".[peers]"
     python benchmarks/peers.py [--algorithms sac ppo] [--transitions 20000 100000]
-        [--seeds 0 1 2] [--scenario default] [--out results/peers]
+        [--seeds 0 1 2] [--scenario default] [--workers 2] [--out results/peers]
 
-Each (algorithm, budget, seed) trains the library's own algorithm with its default
-hyperparameters (`--hyperparameters` JSON overrides them, e.g. for a smoke run) for
-that many environment transitions, then runs the deterministic policy for
-`--eval-episodes` episodes of the scenario (10 s for `default`, ended by a fall) and
-reports the distance walked and the fall rate. Runs go in parallel over `--workers`
-processes (one torch thread each). `--out` gets:
+Each (algorithm, seed) is one training run with the library's default hyperparameters
+(`--hyperparameters` JSON overrides them, e.g. for a smoke run), evaluated when it has
+seen each budget of `--transitions`: the deterministic policy for `--eval-episodes`
+episodes of the scenario (10 s for `default`, ended by a fall, seeds 10000 on, as the
+studies'), the distance walked and the fall rate. So one 100 k run gives the 20 k and
+the 100 k rows. Runs go in parallel on the study runner's pool (`--executor local` with
+`--workers` processes, or `ray`), one torch thread each.
 
-- peers.csv: one row per run (library and version, hyperparameters, wall time);
+A run checkpoints into `--work-dir` (its model, SAC's replay buffer, its rows so far) at
+each budget and every `--checkpoint-every` transitions; the same command run again
+continues it where it stopped, so the long budgets survive a session's end. `--out` gets:
+
+- peers.csv: one row per (algorithm, budget, seed): library and version,
+  hyperparameters, distance, fall rate, training wall time up to that budget;
 - peers.md: the table, mean and spread over seeds per algorithm and budget;
 - peers.png: distance against transitions, with our expert's training (its shipped
   `training_log.csv`: the 10-episode mean distance of its training episodes).
-
-Budget: on this 2-core machine an env step is ~3.5 ms and an SB3 SAC update several
-more, so 20 k transitions take minutes per run, 100 k about an hour and 500 k many
-hours: run the large budgets in the background, not in a test.
 """
 
 from __future__ import annotations
@@ -27,19 +30,33 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import platform
 import statistics
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 ALGORITHMS = ("sac", "ppo")
-#: Evaluation episodes are seeded from here on, apart from any training seed.
+#: Evaluation episodes are seeded from here on (the studies' seeds), apart from training.
 EVAL_SEED_BASE = 10_000
 EXPERT_WINDOW = 10  # episodes in the expert's rolling mean (the issue's 10-episode mean)
+FIELDS = (
+    "algorithm",
+    "library",
+    "hyperparameters",
+    "scenario",
+    "transitions",
+    "seed",
+    "distance_m",
+    "distance_std_m",
+    "fall_rate",
+    "eval_episodes",
+    "train_wall_s",
+    "cpu",
+)
 
 
 def _make_env(scenario: str, duration_s: float | None = None):
@@ -56,56 +73,180 @@ def _make_env(scenario: str, duration_s: float | None = None):
     return gymnasium.make(drake_metaloco.gym.ENV_ID, scenario=scenario)
 
 
-def train_and_evaluate(
-    algorithm: str,
-    transitions: int,
-    seed: int,
-    *,
-    scenario: str = "default",
-    eval_episodes: int = 3,
-    eval_duration_s: float | None = None,
-    hyperparameters: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """One run: SB3's `algorithm` trained for `transitions` steps, then evaluated."""
-    import stable_baselines3
-    import torch
-
-    torch.set_num_threads(1)
-    classes = {"sac": stable_baselines3.SAC, "ppo": stable_baselines3.PPO}
-    options = dict(hyperparameters or {})
-    env = _make_env(scenario)
-    model = classes[algorithm]("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **options)
-    start = time.perf_counter()
-    model.learn(total_timesteps=transitions)
-    train_wall_s = time.perf_counter() - start
+def evaluate_policy(
+    predict, scenario: str, episodes: int, duration_s: float | None = None
+) -> tuple[list[float], list[bool]]:
+    """Distances walked (m) and falls of `predict(observation) -> action` over `episodes`
+    episodes seeded from `EVAL_SEED_BASE`."""
+    env = _make_env(scenario, duration_s)
     distances, falls = [], []
-    eval_env = _make_env(scenario, eval_duration_s)
-    for episode in range(eval_episodes):
-        observation, info = eval_env.reset(seed=EVAL_SEED_BASE + episode)
+    for episode in range(episodes):
+        observation, info = env.reset(seed=EVAL_SEED_BASE + episode)
         start_x = info["base_position"][0]
         terminated = truncated = False
         while not (terminated or truncated):
-            action, _ = model.predict(observation, deterministic=True)
-            observation, _, terminated, truncated, info = eval_env.step(action)
+            observation, _, terminated, truncated, info = env.step(predict(observation))
         distances.append(float(info["base_position"][0] - start_x))
         falls.append(bool(terminated))
-    return {
-        "algorithm": algorithm,
-        "library": f"stable-baselines3 {stable_baselines3.__version__}",
-        "hyperparameters": json.dumps(options, sort_keys=True) if options else "defaults",
-        "scenario": scenario,
-        "transitions": transitions,
-        "seed": seed,
-        "timesteps_done": int(model.num_timesteps),
-        "distance_m": float(np.mean(distances)),
-        "fall_rate": float(np.mean(falls)),
-        "eval_episodes": eval_episodes,
-        "train_wall_s": train_wall_s,
-    }
+    env.close()
+    return distances, falls
 
 
-def _run(job: dict[str, Any]) -> dict[str, Any]:
-    return train_and_evaluate(**job)
+def cpu_name() -> str:
+    """This machine's CPU model (Linux's /proc/cpuinfo), else the platform's word."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def run_name(algorithm: str, seed: int) -> str:
+    return f"{algorithm}-seed{seed}"
+
+
+class _Run:
+    """One training run's checkpoint folder: the model, its replay buffer (off-policy),
+    the training wall time so far, and the rows of the budgets it has reached."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self.model_file = folder / "model.zip"
+        self.buffer_file = folder / "replay_buffer.pkl"
+        self.state_file = folder / "state.json"
+        self.rows_file = folder / "rows.jsonl"
+
+    def rows(self) -> list[dict[str, Any]]:
+        if not self.rows_file.is_file():
+            return []
+        return [json.loads(line) for line in self.rows_file.read_text().splitlines() if line]
+
+    def train_wall_s(self) -> float:
+        if not self.state_file.is_file():
+            return 0.0
+        return float(json.loads(self.state_file.read_text())["train_wall_s"])
+
+    def hyperparameters(self) -> dict[str, Any]:
+        if not self.state_file.is_file():
+            return {}
+        return json.loads(self.state_file.read_text()).get("hyperparameters", {})
+
+    def add_row(self, row: dict[str, Any]) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        with self.rows_file.open("a") as file:
+            file.write(json.dumps(row) + "\n")
+
+    def save(self, model, train_wall_s: float, hyperparameters: dict[str, Any]) -> None:
+        """Model first, then the state that names it: a kill between leaves the last
+        complete pair's wall time with a newer model, never a state without its model."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        partial = self.folder / "model.partial.zip"
+        model.save(partial)
+        partial.replace(self.model_file)
+        if hasattr(model, "save_replay_buffer"):
+            partial_buffer = self.folder / "replay_buffer.partial.pkl"
+            model.save_replay_buffer(partial_buffer)
+            partial_buffer.replace(self.buffer_file)
+        state = {
+            "train_wall_s": train_wall_s,
+            "timesteps": int(model.num_timesteps),
+            "hyperparameters": hyperparameters,
+        }
+        partial_state = self.folder / "state.partial.json"
+        partial_state.write_text(json.dumps(state))
+        partial_state.replace(self.state_file)
+
+
+def train_and_evaluate(job: dict[str, Any]) -> list[dict[str, Any]]:
+    """One run of `job["algorithm"]`, evaluated at each of `job["budgets"]`; continues
+    from its checkpoint in `job["work_dir"]` if there is one. Returns its rows."""
+    import stable_baselines3
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(1)
+    algorithm, seed, scenario = job["algorithm"], job["seed"], job["scenario"]
+    budgets = sorted(job["budgets"])
+    options = dict(job.get("hyperparameters") or {})
+    run = _Run(Path(job["work_dir"]) / run_name(algorithm, seed))
+    done = {row["transitions"] for row in run.rows()}
+    if all(budget in done for budget in budgets):
+        return [row for row in run.rows() if row["transitions"] in budgets]
+    classes = {"sac": stable_baselines3.SAC, "ppo": stable_baselines3.PPO}
+    env = _make_env(scenario)
+    if run.model_file.is_file():
+        if run.hyperparameters() != options:
+            raise ValueError(
+                f"{run.folder} was trained with hyperparameters {run.hyperparameters()}, "
+                f"not {options}: give another --work-dir"
+            )
+        model = classes[algorithm].load(run.model_file, env=env, device="cpu")
+        if run.buffer_file.is_file() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(run.buffer_file)
+    else:
+        model = classes[algorithm]("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **options)
+    wall_before = run.train_wall_s()
+    checkpoint_every = int(job.get("checkpoint_every") or 0)
+
+    class BudgetEvaluation(BaseCallback):
+        """Evaluates at each budget and checkpoints; the evaluation's time is not
+        counted as training."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.start = time.perf_counter()
+            self.excluded_s = 0.0
+            self.last_checkpoint = model.num_timesteps
+
+        def train_wall_s(self) -> float:
+            return wall_before + time.perf_counter() - self.start - self.excluded_s
+
+        def _on_step(self) -> bool:
+            steps = self.num_timesteps
+            due = [b for b in budgets if b not in done and steps >= b]
+            if due or (checkpoint_every and steps - self.last_checkpoint >= checkpoint_every):
+                paused = time.perf_counter()
+                wall = self.train_wall_s()
+                for budget in due:
+                    run.add_row(self._evaluate(budget, wall))
+                    done.add(budget)
+                run.save(self.model, wall, options)
+                self.last_checkpoint = steps
+                self.excluded_s += time.perf_counter() - paused
+            return True
+
+        def _evaluate(self, budget: int, wall: float) -> dict[str, Any]:
+            def predict(observation: np.ndarray) -> np.ndarray:
+                return self.model.predict(observation, deterministic=True)[0]
+
+            distances, falls = evaluate_policy(
+                predict, scenario, job["eval_episodes"], job.get("eval_duration_s")
+            )
+            return {
+                "algorithm": algorithm,
+                "library": f"stable-baselines3 {stable_baselines3.__version__}",
+                "hyperparameters": json.dumps(options, sort_keys=True) if options else "defaults",
+                "scenario": scenario,
+                "transitions": budget,
+                "seed": seed,
+                "distance_m": float(np.mean(distances)),
+                "distance_std_m": float(np.std(distances)),
+                "fall_rate": float(np.mean(falls)),
+                "eval_episodes": len(distances),
+                "train_wall_s": round(wall, 1),
+                "cpu": cpu_name(),
+            }
+
+    callback = BudgetEvaluation()
+    model.learn(
+        total_timesteps=max(budgets) - model.num_timesteps,
+        callback=callback,
+        reset_num_timesteps=False,
+    )
+    env.close()
+    return [row for row in run.rows() if row["transitions"] in budgets]
 
 
 def expert_curve(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -119,6 +260,13 @@ def expert_curve(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return transitions[EXPERT_WINDOW - 1 :], rolling
 
 
+def expert_at(path: Path, transitions: int) -> float | None:
+    """Our expert's 10-episode mean distance when it had seen `transitions`, or None."""
+    seen, rolling = expert_curve(path)
+    reached = np.nonzero(seen <= transitions)[0]
+    return float(rolling[reached[-1]]) if len(reached) else None
+
+
 def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None) -> None:
     """peers.csv, peers.md (the table) and peers.png (distance against transitions)."""
     import matplotlib
@@ -127,28 +275,39 @@ def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
+    rows = sorted(rows, key=lambda r: (r["algorithm"], r["transitions"], r["seed"]))
     with (out / "peers.csv").open("w", newline="") as file:
-        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(file, fieldnames=list(FIELDS), extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault((row["algorithm"], row["transitions"]), []).append(row)
+    has_expert = expert_log is not None and expert_log.is_file()
     lines = [
+        f"Scenario `{rows[0]['scenario']}`; each run evaluated over {rows[0]['eval_episodes']} "
+        f"episodes (seeds {EVAL_SEED_BASE}-{EVAL_SEED_BASE + rows[0]['eval_episodes'] - 1}) "
+        f"with its deterministic policy; mean ± spread over the seeds. CPU: {rows[0]['cpu']}.",
+        "",
         "| algorithm | library | hyperparameters | transitions | seeds | distance in the "
-        "episode (m) | fall rate | train wall time (s) |",
-        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |",
+        "episode (m) | fall rate | train wall time (s) |"
+        + (" our expert at these transitions (m) |" if has_expert else ""),
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |" + (" ---: |" if has_expert else ""),
     ]
     figure, axes = plt.subplots(figsize=(6, 4))
     for (algorithm, transitions), group in sorted(groups.items()):
         distances = [row["distance_m"] for row in group]
-        spread = statistics.stdev(distances) if len(distances) > 1 else 0.0
-        lines.append(
+        spread = f" ± {statistics.stdev(distances):.2f}" if len(distances) > 1 else ""
+        line = (
             f"| {algorithm.upper()} | {group[0]['library']} | {group[0]['hyperparameters']} "
-            f"| {transitions} | {len(group)} | {np.mean(distances):.2f} ± {spread:.2f} "
+            f"| {transitions} | {len(group)} | {np.mean(distances):.2f}{spread} "
             f"| {np.mean([row['fall_rate'] for row in group]):.2f} "
             f"| {np.mean([row['train_wall_s'] for row in group]):.0f} |"
         )
+        if has_expert:
+            expert = expert_at(expert_log, transitions)
+            line += f" {expert:.2f} |" if expert is not None else " (before its first 10) |"
+        lines.append(line)
     for algorithm in sorted({row["algorithm"] for row in rows}):
         points = sorted(
             (t, np.mean([r["distance_m"] for r in g]))
@@ -156,12 +315,12 @@ def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None
             if a == algorithm
         )
         axes.plot(*zip(*points, strict=True), "o-", label=f"SB3 {algorithm.upper()}")
-    if expert_log is not None and expert_log.is_file():
+    if has_expert:
         transitions, rolling = expert_curve(expert_log)
         axes.plot(transitions, rolling, "-", label=f"our expert ({EXPERT_WINDOW}-episode mean)")
         lines.append(
-            f"\nOur expert: {expert_log} (distance of its training episodes, "
-            f"{EXPERT_WINDOW}-episode mean)."
+            f"\nOur expert: `{expert_log.parent.name}`'s training log (the distance of its "
+            f"training episodes, {EXPERT_WINDOW}-episode mean, at the transitions it had seen)."
         )
     axes.set_xscale("log")
     axes.set_xlabel("environment transitions")
@@ -174,14 +333,27 @@ def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS))
-    parser.add_argument("--transitions", nargs="+", type=int, default=[20_000, 100_000])
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    parser.add_argument("--scenario", default="default")
-    parser.add_argument("--eval-episodes", type=int, default=3)
+    parser = argparse.ArgumentParser(
+        prog="python benchmarks/peers.py", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument(
-        "--eval-duration", type=float, default=None, help="s; default the scenario's"
+        "--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS),
+        help="the peers to train",
+    )
+    parser.add_argument(
+        "--transitions", nargs="+", type=int, default=[20_000, 100_000],
+        help="the budgets each run is evaluated at (it trains to the largest)",
+    )
+    parser.add_argument(
+        "--seeds", nargs="+", type=int, default=[0, 1, 2], help="one run per seed"
+    )
+    parser.add_argument("--scenario", default="default", help="the scenario to learn")
+    parser.add_argument(
+        "--eval-episodes", type=int, default=10, help="evaluation episodes per budget"
+    )
+    parser.add_argument(
+        "--eval-duration", type=float, default=None,
+        help="s of an evaluation episode; default the scenario's",
     )
     parser.add_argument(
         "--hyperparameters",
@@ -189,8 +361,20 @@ def _parser() -> argparse.ArgumentParser:
         default={},
         help='JSON per algorithm over SB3\'s defaults, e.g. \'{"ppo": {"n_steps": 64}}\'',
     )
-    parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--out", type=Path, default=Path("results/peers"))
+    parser.add_argument("--workers", type=int, default=1, help="runs at once")
+    parser.add_argument(
+        "--executor", default="local", help="the study runner's executor: local or ray"
+    )
+    parser.add_argument("--ray-address", default=None, help="a Ray cluster (with ray)")
+    parser.add_argument(
+        "--checkpoint-every", type=int, default=25_000,
+        help="transitions between checkpoints (besides each budget)",
+    )
+    parser.add_argument(
+        "--work-dir", type=Path, default=Path("runs/peers"),
+        help="the runs' checkpoints; the same command continues from them",
+    )
+    parser.add_argument("--out", type=Path, default=Path("results/peers"), help="the report")
     parser.add_argument(
         "--expert-log",
         type=Path,
@@ -207,8 +391,14 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         print('needs stable-baselines3: pip install -e ".[peers]"', file=sys.stderr)
         return 2
+    from drake_metaloco.studies.runner import EXECUTORS, map_unordered
+
     if min(args.transitions) < 1 or args.eval_episodes < 1 or args.workers < 1:
         print("--transitions, --eval-episodes and --workers must be positive", file=sys.stderr)
+        return 2
+    if args.executor not in EXECUTORS:
+        print(f"--executor: unknown {args.executor!r}; valid: {', '.join(EXECUTORS)}",
+              file=sys.stderr)
         return 2
     unknown = set(args.hyperparameters) - set(ALGORITHMS)
     if unknown:
@@ -217,22 +407,34 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [
         {
             "algorithm": algorithm,
-            "transitions": transitions,
+            "budgets": sorted(set(args.transitions)),
             "seed": seed,
             "scenario": args.scenario,
             "eval_episodes": args.eval_episodes,
             "eval_duration_s": args.eval_duration,
             "hyperparameters": args.hyperparameters.get(algorithm),
+            "checkpoint_every": args.checkpoint_every,
+            "work_dir": str(args.work_dir),
         }
         for algorithm in args.algorithms
-        for transitions in args.transitions
         for seed in args.seeds
     ]
-    if args.workers == 1:
-        rows = [_run(job) for job in jobs]
-    else:
-        with ProcessPoolExecutor(args.workers) as pool:
-            rows = list(pool.map(_run, jobs))
+    rows = []
+    results = map_unordered(
+        train_and_evaluate,
+        jobs,
+        workers=args.workers,
+        executor=args.executor,
+        ray_address=args.ray_address,
+    )
+    for run_rows in results:
+        print(f"done: {run_rows[0]['algorithm']} seed {run_rows[0]['seed']}", file=sys.stderr)
+    # The report covers every run of the scenario in the work folder, e.g. a seed that an
+    # earlier command took on to a larger budget.
+    for rows_file in sorted(args.work_dir.glob("*/rows.jsonl")):
+        rows.extend(
+            row for row in _Run(rows_file.parent).rows() if row["scenario"] == args.scenario
+        )
     expert_log = args.expert_log
     if expert_log is None:
         from drake_metaloco.blocks.controllers.registry import learned_root

@@ -6,7 +6,7 @@ import dataclasses
 import os
 import signal
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -136,11 +136,11 @@ def _end_with(main_pid: int) -> None:
         os._exit(0)
 
 
-def _run_task_in_worker(
-    task: EpisodeTask, threads: int | None = None
-) -> tuple[dict[str, Any], dict | None]:
+def _call_in_worker(
+    function: Callable[[Any], Any], item: Any, threads: int | None = None
+) -> Any:
     _init_worker(threads)
-    return run_task(task)
+    return function(item)
 
 
 EXECUTORS = ("local", "ray")
@@ -149,6 +149,42 @@ EXECUTORS = ("local", "ray")
 def check_executor(executor: str) -> None:
     if executor not in EXECUTORS:
         raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+
+
+def map_unordered(
+    function: Callable[[Any], Any],
+    items: list[Any],
+    *,
+    workers: int,
+    executor: str = "local",
+    ray_address: str | None = None,
+    threads: int | None = None,
+) -> Iterator[Any]:
+    """Yields `function(item)` for each item as it finishes, on the study runner's pool.
+
+    `local`: on `workers` processes of this machine (1: in this process). `ray`: as Ray
+    tasks of one CPU each, on the cluster at `ray_address`, or on a local Ray of
+    `workers` CPUs when it is None. Each worker gives torch `threads` threads (None: the
+    threading rule's one). `function` must be importable by name (a module's function).
+    """
+    check_executor(executor)
+    if not items:
+        return
+    if executor == "ray":
+        yield from _ray_results(
+            function, items, workers=workers, address=ray_address, threads=threads
+        )
+    elif workers <= 1:
+        _init_worker(threads)
+        for item in items:
+            yield function(item)
+    else:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        pool = context.Pool(workers, _init_pool_worker, initargs=(os.getpid(), threads))
+        with pool:
+            yield from pool.imap_unordered(function, items)
 
 
 def run_tasks(
@@ -162,52 +198,40 @@ def run_tasks(
     ray_address: str | None = None,
     threads: int | None = None,
 ) -> None:
-    """Runs tasks and calls `done` with each row as it finishes; each worker gives torch
-    `threads` threads (None: the threading rule's one).
-
-    `local`: on `workers` processes of this machine (1: in this process). `ray`: as Ray
-    tasks of one CPU each, on the cluster at `ray_address`, or on a local Ray of
-    `workers` CPUs when it is None. Every episode is seeded and single-threaded, so the
-    rows do not depend on the executor or the number of workers.
-    """
+    """Runs tasks on `map_unordered`'s executors and calls `done` with each row as it
+    finishes. Every episode is seeded and single-threaded, so the rows do not depend on
+    the executor or the number of workers."""
     check_executor(executor)
     if not tasks:
         return
     bar = tqdm(total=len(tasks), disable=not progress, unit="episode", file=sys.stderr)
-
-    def finish(result: tuple[dict[str, Any], dict | None]) -> None:
-        row, series = result
-        if series is not None:
-            _write_series(series_dir / series_file_name(row["key"]), series)
-        done(row)
-        bar.update(1)
-
     try:
-        if executor == "ray":
-            for result in _ray_results(
-                tasks, workers=workers, address=ray_address, threads=threads
-            ):
-                finish(result)
-        elif workers <= 1:
-            _init_worker(threads)
-            for task in tasks:
-                finish(run_task(task))
-        else:
-            import multiprocessing
-
-            context = multiprocessing.get_context("fork")
-            pool = context.Pool(workers, _init_pool_worker, initargs=(os.getpid(), threads))
-            with pool:
-                for result in pool.imap_unordered(run_task, tasks):
-                    finish(result)
+        results = map_unordered(
+            run_task,
+            tasks,
+            workers=workers,
+            executor=executor,
+            ray_address=ray_address,
+            threads=threads,
+        )
+        for row, series in results:
+            if series is not None:
+                _write_series(series_dir / series_file_name(row["key"]), series)
+            done(row)
+            bar.update(1)
     finally:
         bar.close()  # before an interruption's line, not after it
 
 
 def _ray_results(
-    tasks: list[EpisodeTask], *, workers: int, address: str | None, threads: int | None = None
-) -> Iterable[tuple[dict[str, Any], dict | None]]:
-    """Yields task results as Ray finishes them; starts (and stops) a local Ray if needed."""
+    function: Callable[[Any], Any],
+    items: list[Any],
+    *,
+    workers: int,
+    address: str | None,
+    threads: int | None = None,
+) -> Iterable[Any]:
+    """Yields results as Ray finishes them; starts (and stops) a local Ray if needed."""
     try:
         import ray
     except ImportError:
@@ -226,8 +250,8 @@ def _ray_results(
         else:
             ray.init(num_cpus=workers, **options)
     try:
-        remote = ray.remote(num_cpus=1, max_retries=2)(_run_task_in_worker)
-        pending = [remote.remote(task, threads) for task in tasks]
+        remote = ray.remote(num_cpus=1, max_retries=2)(_call_in_worker)
+        pending = [remote.remote(function, item, threads) for item in items]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield ray.get(ready[0])
