@@ -292,7 +292,8 @@ def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None
         "| algorithm | library | hyperparameters | transitions | seeds | distance in the "
         "episode (m) | fall rate | train wall time (s) |"
         + (" our expert at these transitions (m) |" if has_expert else ""),
-        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |" + (" ---: |" if has_expert else ""),
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |"
+        + (" ---: |" if has_expert else ""),
     ]
     figure, axes = plt.subplots(figsize=(6, 4))
     for (algorithm, transitions), group in sorted(groups.items()):
@@ -337,22 +338,28 @@ def _parser() -> argparse.ArgumentParser:
         prog="python benchmarks/peers.py", description=__doc__.split("\n\n")[0]
     )
     parser.add_argument(
-        "--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS),
+        "--algorithms",
+        nargs="+",
+        choices=ALGORITHMS,
+        default=list(ALGORITHMS),
         help="the peers to train",
     )
     parser.add_argument(
-        "--transitions", nargs="+", type=int, default=[20_000, 100_000],
+        "--transitions",
+        nargs="+",
+        type=int,
+        default=[20_000, 100_000],
         help="the budgets each run is evaluated at (it trains to the largest)",
     )
-    parser.add_argument(
-        "--seeds", nargs="+", type=int, default=[0, 1, 2], help="one run per seed"
-    )
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="one run per seed")
     parser.add_argument("--scenario", default="default", help="the scenario to learn")
     parser.add_argument(
         "--eval-episodes", type=int, default=10, help="evaluation episodes per budget"
     )
     parser.add_argument(
-        "--eval-duration", type=float, default=None,
+        "--eval-duration",
+        type=float,
+        default=None,
         help="s of an evaluation episode; default the scenario's",
     )
     parser.add_argument(
@@ -367,11 +374,15 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--ray-address", default=None, help="a Ray cluster (with ray)")
     parser.add_argument(
-        "--checkpoint-every", type=int, default=25_000,
+        "--checkpoint-every",
+        type=int,
+        default=25_000,
         help="transitions between checkpoints (besides each budget)",
     )
     parser.add_argument(
-        "--work-dir", type=Path, default=Path("runs/peers"),
+        "--work-dir",
+        type=Path,
+        default=Path("runs/peers"),
         help="the runs' checkpoints; the same command continues from them",
     )
     parser.add_argument("--out", type=Path, default=Path("results/peers"), help="the report")
@@ -397,8 +408,9 @@ def main(argv: list[str] | None = None) -> int:
         print("--transitions, --eval-episodes and --workers must be positive", file=sys.stderr)
         return 2
     if args.executor not in EXECUTORS:
-        print(f"--executor: unknown {args.executor!r}; valid: {', '.join(EXECUTORS)}",
-              file=sys.stderr)
+        print(
+            f"--executor: unknown {args.executor!r}; valid: {', '.join(EXECUTORS)}", file=sys.stderr
+        )
         return 2
     unknown = set(args.hyperparameters) - set(ALGORITHMS)
     if unknown:

@@ -136,9 +136,7 @@ def _end_with(main_pid: int) -> None:
         os._exit(0)
 
 
-def _call_in_worker(
-    function: Callable[[Any], Any], item: Any, threads: int | None = None
-) -> Any:
+def _call_in_worker(function: Callable[[Any], Any], item: Any, threads: int | None = None) -> Any:
     _init_worker(threads)
     return function(item)
 

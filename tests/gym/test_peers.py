@@ -29,7 +29,10 @@ def test_the_peers_command_trains_evaluates_and_writes_the_table_and_plot(tmp_pa
         rows = list(csv.DictReader(file))
     # One run per algorithm, evaluated at each budget it passed.
     assert sorted((row["algorithm"], int(row["transitions"])) for row in rows) == [
-        ("ppo", 60), ("ppo", 100), ("sac", 60), ("sac", 100)
+        ("ppo", 60),
+        ("ppo", 100),
+        ("sac", 60),
+        ("sac", 100),
     ]
     for row in rows:
         assert row["library"].startswith("stable-baselines3 ")
