@@ -1,11 +1,13 @@
 """Settings as dataclasses: unknown keys refused with the valid ones listed, each value
 checked against its field's annotation, ranges named; the one check recipes, model folders'
-settings and the MPC's configuration go through. Plain Python: the learning package
+settings and the MPC's configuration go through. Options given as `KEY=VALUE&...` (a
+controller's name) are split and typed here too. Plain Python: the learning package
 uses it, and it knows nothing of the programs."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import types
 import typing
@@ -88,15 +90,17 @@ def _fits(value: Any, hint: Any) -> bool:
     return True
 
 
+_TYPE_NAMES = {int: "an integer", float: "a finite number", bool: "true or false", str: "a name"}
+
+
 def _describe(hint: Any) -> str:
     origin = typing.get_origin(hint)
-    names = {int: "an integer", float: "a finite number", bool: "true or false", str: "a name"}
     if hint is type(None):
         return "null"
     if origin is typing.Literal:
         return "one of " + ", ".join(map(str, typing.get_args(hint)))
-    if hint in names:
-        return names[hint]
+    if hint in _TYPE_NAMES:
+        return _TYPE_NAMES[hint]
     if hint is list or origin in (list, tuple):
         items = {str: " of names", int: " of integers", float: " of numbers"}
         return "a list" + items.get((typing.get_args(hint) or (None,))[0], "")
@@ -123,3 +127,36 @@ def build(schema: type, values: dict[str, Any], where: str = "recipe") -> Any:
         return schema(**values)
     except (TypeError, ValueError) as error:
         raise RecipeError(f"{where}: {error}") from None
+
+
+def split_options(text: str, names: tuple[str, ...]) -> tuple[dict[str, Any], list[str]]:
+    """The `KEY=VALUE` items of `text` (`KEY=VALUE&...`) whose KEY is one of `names`, each
+    value read as JSON (else kept as text), and the other items as they were."""
+    chosen, rest = {}, []
+    for item in filter(None, text.split("&")):
+        key, equals, value = item.partition("=")
+        if key not in names or not equals:
+            rest.append(item)
+            continue
+        try:
+            chosen[key] = json.loads(value)
+        except ValueError:
+            chosen[key] = value
+    return chosen, rest
+
+
+def typed_option(what: str, key: str, value: Any, default: Any) -> Any:
+    """`value` as the type of the option's `default` (an integer where a float is wanted
+    is taken; a None default: an optional number), else a RecipeError naming the option
+    ("`what` `key` needs ..."). NaN and infinity are refused: every comparison an option
+    is checked with is false for NaN."""
+    if default is None:
+        expected = type(value) if type(value) in (int, float) else float
+    else:
+        expected = type(default)
+    if expected is float and type(value) is int:
+        value = float(value)
+    if type(value) is not expected or (expected is float and not math.isfinite(value)):
+        name = _TYPE_NAMES.get(expected, f"a {expected.__name__}")
+        raise RecipeError(f"{what} {key} needs {name}, got {value!r}")
+    return value

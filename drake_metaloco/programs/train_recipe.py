@@ -9,16 +9,10 @@ from typing import Any, Literal, get_args
 from drake_metaloco import robot
 from drake_metaloco.blocks.observation import REWARD_INDICES
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
+from drake_metaloco.learning.planning.options import DEFAULT_PLANNER
 from drake_metaloco.learning.planning.reward import WalkingReward
 from drake_metaloco.programs.recipes import RecipeError, build, check_fields, check_range
 from drake_metaloco.scenario import MAX_SEED, ScenarioError, check_duration, load_scenario
-
-PLANNER_BUDGETS = {  # RS, CEM, MPPI at equal model evaluations per step: 10 000 rows
-    "cem": {"population": 250, "iterations": 4, "horizon": 10},
-    "random_shooting": {"num_sequences": 1000, "horizon": 10},
-    "mppi": {"num_sequences": 1000, "horizon": 10, "iterations": 1},
-    "icem": {"population": 100, "iterations": 3, "horizon": 10},  # ~2 400 rows
-}
 
 
 class TrainingError(ValueError):
@@ -83,19 +77,19 @@ class TrainingConfig:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainingConfig:
         """A recipe from any subset of the fields: the rest are the defaults, the MPC's
-        planner options those of its planner's budget (`PLANNER_BUDGETS`)."""
+        planner options those of its planner's budget (`options.planner_budget`)."""
         check_fields(cls, values)
         values = dict(values)
         mpc = values.get("mpc") or {}
         check_fields(MpcConfig, mpc, "mpc")
         mpc = dict(mpc)
-        base = default_mpc_config(mpc.get("planner", "cem")).to_dict()
+        base = default_mpc_config(mpc.get("planner", DEFAULT_PLANNER)).to_dict()
         reward_options = mpc.get("reward_options") or {}
         if not isinstance(reward_options, dict):
             raise TrainingError(f"mpc.reward_options must be a mapping, got {reward_options!r}")
         mpc["reward_options"] = base["reward_options"] | reward_options
         try:
-            values["mpc"] = _checked_mpc_config(MpcConfig.from_dict(base | mpc))
+            values["mpc"] = _checked_reward_options(MpcConfig.from_dict(base | mpc))
         except RecipeError:
             raise  # it names the field already
         except ValueError as error:
@@ -121,7 +115,7 @@ DEFAULT_REWARD_OPTIONS = {"height_target": robot.WALKING_BASE_HEIGHT_M}
 
 
 def default_mpc_config(
-    planner: str = "cem",
+    planner: str = DEFAULT_PLANNER,
     *,
     constrained: bool = True,
     reward_options: dict[str, Any] | None = None,
@@ -129,16 +123,12 @@ def default_mpc_config(
     nominal_joint_positions: Sequence[float] | None = None,
     stance_after_loss: Sequence[float] | None = None,
 ) -> MpcConfig:
-    """The MPC that training uses unless told otherwise (see the README for why)."""
-    if not isinstance(planner, str):  # before the look-up: a list is not even hashable
-        raise TrainingError(f"mpc.planner must be a name, got {planner!r}")
-    if planner not in PLANNER_BUDGETS:
-        raise TrainingError(f"unknown planner {planner!r}; valid: {', '.join(PLANNER_BUDGETS)}")
+    """The MPC that training uses unless told otherwise (see the README for why): the
+    planner at its budget (`options.planner_budget`)."""
     try:
         config = MpcConfig.from_dict(
             {
                 "planner": planner,
-                "planner_options": dict(PLANNER_BUDGETS[planner]),
                 "reward_options": DEFAULT_REWARD_OPTIONS | (reward_options or {}),
                 "constrained": constrained,
                 "action_half_range": action_half_range,
@@ -148,15 +138,12 @@ def default_mpc_config(
         )
     except ValueError as error:
         raise TrainingError(str(error)) from None
-    return _checked_mpc_config(config)
+    return _checked_reward_options(config)
 
 
-def _checked_mpc_config(config: MpcConfig) -> MpcConfig:
-    """`config` if its planner and reward options are valid, else TrainingError."""
-    if config.planner not in PLANNER_BUDGETS:
-        raise TrainingError(
-            f"unknown planner {config.planner!r}; valid: {', '.join(PLANNER_BUDGETS)}"
-        )
+def _checked_reward_options(config: MpcConfig) -> MpcConfig:
+    """`config` if its reward options are valid (its planner's: `MpcConfig.from_dict`),
+    else TrainingError."""
     valid = sorted(
         f.name
         for f in dataclasses.fields(WalkingReward)

@@ -6,12 +6,11 @@ Every controller is a System with input ports `observation` and
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from pydrake.systems.framework import System
 
-if TYPE_CHECKING:
-    from drake_metaloco.learning.planning.mpc_config import MpcConfig
+from drake_metaloco.learning.planning.mpc_config import with_planner_overrides
+from drake_metaloco.learning.planning.options import PLANNER_OPTION_NAMES
+from drake_metaloco.learning.settings import RecipeError, split_options, typed_option
 
 SIMPLE_CONTROLLERS = ("stand", "random", "random_unconstrained")
 LEARNED_PREFIXES = ("expert:", "meta:")
@@ -78,11 +77,11 @@ def _make_expert(spec: str, *, device: str) -> System:
     )
 
     name_or_path, _, query = spec.partition("?")
-    planner_overrides, rest = _split_query(query, PLANNER_KEYS)
+    planner_overrides, rest = split_options(query, PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad expert option {rest[0]!r}; options are KEY=VALUE with KEY one of "
-            f"{', '.join(PLANNER_KEYS)}"
+            f"{', '.join(PLANNER_OPTION_NAMES)}"
         )
 
     def build(directory):
@@ -93,110 +92,6 @@ def _make_expert(spec: str, *, device: str) -> System:
     return _load_learned(
         name_or_path, "expert", EXPERT_MODEL_FILE, resolve_expert, shipped_experts, build
     )
-
-
-def _planner_option_defaults(planner_class) -> dict:
-    """The options a planner class takes (its and its bases' keyword arguments) and their
-    defaults."""
-    import inspect
-
-    defaults = {}
-    for klass in reversed(planner_class.__mro__):
-        if "__init__" in vars(klass):
-            defaults |= {
-                name: parameter.default
-                for name, parameter in inspect.signature(klass.__init__).parameters.items()
-                if parameter.default is not parameter.empty
-            }
-    for internal in ("device", "generator", "seed", "initial_std"):
-        defaults.pop(internal, None)
-    return defaults
-
-
-def _planner_keys() -> tuple[str, ...]:
-    from drake_metaloco.learning.planning import PLANNERS
-
-    names = {"planner"}
-    for planner_class in PLANNERS.values():
-        names |= set(_planner_option_defaults(planner_class))
-    return tuple(sorted(names))
-
-
-#: What `?KEY=VALUE` may set on a learned controller's planner.
-PLANNER_KEYS = _planner_keys()
-
-
-def _split_query(query: str, keys: tuple[str, ...]) -> tuple[dict, list[str]]:
-    """The `KEY=VALUE` items of `query` whose KEY is one of `keys` (values read as JSON,
-    else text), and the other items."""
-    import json
-
-    chosen, rest = {}, []
-    for item in filter(None, query.split("&")):
-        key, equals, text = item.partition("=")
-        if key not in keys or not equals:
-            rest.append(item)
-            continue
-        try:
-            chosen[key] = json.loads(text)
-        except ValueError:
-            chosen[key] = text
-    return chosen, rest
-
-
-_TYPE_NAMES = {int: "an integer", float: "a finite number", bool: "true or false", str: "a text"}
-
-
-def _typed(what: str, key: str, value, default):
-    """`value` as the type of the option's `default` (an int where a float is wanted is
-    taken; None: an optional number), else a ControllerError naming the option. NaN and
-    infinity are refused: every comparison a planner checks its options with is false."""
-    import math
-
-    if default is None:
-        expected = type(value) if type(value) in (int, float) else float
-    else:
-        expected = type(default)
-    if expected is float and type(value) is int:
-        value = float(value)
-    if type(value) is not expected or (expected is float and not math.isfinite(value)):
-        name = _TYPE_NAMES.get(expected, f"a {expected.__name__}")
-        raise ControllerError(f"{what} {key} needs {name}, got {value!r}")
-    return value
-
-
-def with_planner_overrides(config: MpcConfig, overrides: dict) -> MpcConfig:
-    """`config` with `planner` and planner options replaced; another planner than the
-    configured one starts from its own defaults."""
-    import dataclasses
-
-    from drake_metaloco.learning.planning import PLANNERS
-
-    if not overrides:
-        return config
-    overrides = dict(overrides)
-    planner = overrides.pop("planner", config.planner)
-    if planner not in PLANNERS:
-        raise ControllerError(f"unknown planner {planner!r}; valid planners: {', '.join(PLANNERS)}")
-    options = dict(config.planner_options) if planner == config.planner else {}
-    defaults = _planner_option_defaults(PLANNERS[planner])
-    for key, value in overrides.items():
-        if key not in defaults:
-            raise ControllerError(
-                f"planner {planner!r} has no option {key!r}; its options: "
-                f"{', '.join(sorted(defaults))}"
-            )
-        overrides[key] = _typed("planner option", key, value, defaults[key])
-    return dataclasses.replace(config, planner=planner, planner_options=options | overrides)
-
-
-def checked_planner_options(config: MpcConfig) -> MpcConfig:
-    """`config` with its planner and options checked as a `?KEY=VALUE` is: what a model
-    folder's settings file says is held to what a command line may say."""
-    import dataclasses
-
-    options = {"planner": config.planner, **config.planner_options}
-    return with_planner_overrides(dataclasses.replace(config, planner_options={}), options)
 
 
 def _make_meta(spec: str, *, device: str) -> System:
@@ -215,19 +110,22 @@ def _make_meta(spec: str, *, device: str) -> System:
 
     name_or_path, _, query = spec.partition("?")
     adapter_keys = tuple(field.name for field in dataclasses.fields(AdaptationConfig))
-    adapter_values, rest = _split_query(query, adapter_keys)  # a name both have: the adapter's
-    planner_overrides, rest = _split_query("&".join(rest), PLANNER_KEYS)
+    adapter_values, rest = split_options(query, adapter_keys)  # a name both have: the adapter's
+    planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad meta controller option {rest[0]!r}; options are KEY=VALUE with KEY one of "
-            f"{', '.join(adapter_keys)} (the adapter's) or {', '.join(PLANNER_KEYS)} (the "
-            "planner's)"
+            f"{', '.join(adapter_keys)} (the adapter's) or {', '.join(PLANNER_OPTION_NAMES)} "
+            "(the planner's)"
         )
     defaults = AdaptationConfig()
-    overrides = {
-        key: _typed("meta controller option", key, value, getattr(defaults, key))
-        for key, value in adapter_values.items()
-    }
+    try:
+        overrides = {
+            key: typed_option("meta controller option", key, value, getattr(defaults, key))
+            for key, value in adapter_values.items()
+        }
+    except RecipeError as error:
+        raise ControllerError(str(error)) from None
     return _load_learned(
         name_or_path,
         "meta-trained model",

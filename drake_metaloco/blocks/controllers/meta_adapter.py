@@ -39,7 +39,12 @@ from drake_metaloco.blocks.controllers.registry import (
 from drake_metaloco.blocks.observation import OBSERVATION_SIZE
 from drake_metaloco.learning.meta.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
 from drake_metaloco.learning.models.meta_model import MetaModel
-from drake_metaloco.learning.planning.mpc_config import MpcConfig, joint_angles_or_none
+from drake_metaloco.learning.planning.mpc_config import (
+    MpcConfig,
+    joint_angles_or_none,
+    with_planner_overrides,
+)
+from drake_metaloco.learning.settings import build
 
 META_MODEL_FILE = "meta_model.pt"
 META_CONFIG_FILE = "meta.json"
@@ -259,15 +264,12 @@ def load_meta_controller(
     """The meta controller a directory holds; `adaptation_overrides` (AdaptationConfig
     fields) replace the shipped adapter settings, e.g. {"inner_steps": 0};
     `planner_overrides` the planner and its options, e.g. {"horizon": 20}."""
-    from drake_metaloco.blocks.controllers import checked_planner_options, with_planner_overrides
-    from drake_metaloco.programs.recipes import build
-
     meta_model = MetaModel.load(directory / META_MODEL_FILE, device=device)
     config_path = directory / META_CONFIG_FILE
     values = read_model_settings(config_path, ("mpc", "adaptation"))
     centers = None
     try:
-        mpc_config = checked_planner_options(MpcConfig.from_dict(values["mpc"]))
+        mpc_config = MpcConfig.from_dict(values["mpc"])
         adaptation = build(AdaptationConfig, values["adaptation"], "adaptation")
         by_condition = values.get("condition_nominal_joint_positions")
         if by_condition is not None:

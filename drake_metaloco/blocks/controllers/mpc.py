@@ -22,6 +22,7 @@ from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
 from drake_metaloco.learning.meta.adaptation import load_parameters_into
 from drake_metaloco.learning.models.forward_model import ForwardModel
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
+from drake_metaloco.learning.planning.planners import Planner
 
 EXPERT_MODEL_FILE = "model.pt"
 EXPERT_CONFIG_FILE = "expert.json"
@@ -72,52 +73,51 @@ class MpcController(JointTargetController):
         condition_centers: list[tuple[float, ...] | None] | None = None,
     ) -> None:
         super().__init__()
-        sizes = (model.config.state_dim, model.config.action_dim)
-        if sizes != (OBSERVATION_SIZE, robot.NUM_JOINTS):
-            raise ValueError(
-                f"the model maps {model.config.state_dim} states and "
-                f"{model.config.action_dim} actions; the SpotMicro needs "
-                f"{OBSERVATION_SIZE} and {robot.NUM_JOINTS}"
-            )
+        _check_mode(model, config, adaptive=adaptive, condition_centers=condition_centers)
         self._device = torch.device(device)
         self._config = config
         self._adaptive = adaptive
-        if adaptive:
-            # A working copy the adapted weights are copied into at every step.
-            working = ForwardModel(model.config)
-            working.load_state_dict(model.state_dict())
-            model = working
-            self._adapted_model_port = self.DeclareAbstractInputPort(
-                "adapted_model", AbstractValue.Make(object())
-            )
-        elif model.config.latent_dim:
-            raise ValueError("a model with a condition latent needs adaptive=True")
-        self._model = model.to(device).eval()
+        # An adaptive MPC copies the adapted weights into a working copy at every step.
+        self._model = (_copy_of(model) if adaptive else model).to(device).eval()
+        centers = self._declare_condition_input(condition_centers)
         self._planner = self._make_planner(config.nominal_joint_positions)
-        # One planner per distinct box centre (they share the model), by condition index:
-        # the adapter's condition, or for an expert told of a loss 0 before it and 1 after.
-        self._amputated_port = None
-        if condition_centers is not None and not adaptive:
-            raise ValueError("condition_centers needs adaptive=True")
-        if config.stance_after_loss is not None:
-            if adaptive:
-                raise ValueError(
-                    "stance_after_loss is for an expert; a meta-controller's "
-                    "condition centres come from its conditions"
-                )
-            condition_centers = [None, config.stance_after_loss]
-            self._amputated_port = self.DeclareVectorInputPort("amputated", 1)
-        self._condition_planners = []
-        by_center = {config.nominal_joint_positions: self._planner}
-        for center in condition_centers or []:
-            center = config.nominal_joint_positions if center is None else tuple(center)
-            if center not in by_center:
-                by_center[center] = self._make_planner(center)
-            self._condition_planners.append(by_center[center])
+        self._condition_planners = self._planners_by_condition(centers)
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make(None))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
 
-    def _make_planner(self, center: tuple[float, ...] | None):
+    def _declare_condition_input(
+        self, condition_centers: list[tuple[float, ...] | None] | None
+    ) -> list[tuple[float, ...] | None]:
+        """Declares the input that tells the condition, if any (`adapted_model` for an
+        adaptive MPC, `amputated` for an expert told of a loss), and returns the box
+        centre of each condition index: the adapter's conditions', or the nominal one
+        (index 0) and the stance after the loss (index 1)."""
+        self._adapted_model_port = None
+        self._amputated_port = None
+        if self._adaptive:
+            self._adapted_model_port = self.DeclareAbstractInputPort(
+                "adapted_model", AbstractValue.Make(object())
+            )
+            return list(condition_centers or [])
+        if self._config.stance_after_loss is not None:
+            self._amputated_port = self.DeclareVectorInputPort("amputated", 1)
+            return [None, self._config.stance_after_loss]
+        return []
+
+    def _planners_by_condition(self, centers: list[tuple[float, ...] | None]) -> list[Planner]:
+        """One planner per condition index, in the box around its centre (None: the
+        config's); conditions with the same centre share one planner (and the model)."""
+        nominal = self._config.nominal_joint_positions
+        by_center = {nominal: self._planner}
+        planners = []
+        for center in centers:
+            center = nominal if center is None else tuple(center)
+            if center not in by_center:
+                by_center[center] = self._make_planner(center)
+            planners.append(by_center[center])
+        return planners
+
+    def _make_planner(self, center: tuple[float, ...] | None) -> Planner:
         return make_mpc_planner(
             self._model,
             self._config,
@@ -190,6 +190,40 @@ class MpcController(JointTargetController):
         }
 
 
+def _check_mode(
+    model: ForwardModel,
+    config: MpcConfig,
+    *,
+    adaptive: bool,
+    condition_centers: list[tuple[float, ...] | None] | None,
+) -> None:
+    """Raises ValueError unless the model fits the SpotMicro and the mode (expert,
+    expert told of a loss, adaptive) is one the arguments describe."""
+    sizes = (model.config.state_dim, model.config.action_dim)
+    if sizes != (OBSERVATION_SIZE, robot.NUM_JOINTS):
+        raise ValueError(
+            f"the model maps {model.config.state_dim} states and "
+            f"{model.config.action_dim} actions; the SpotMicro needs "
+            f"{OBSERVATION_SIZE} and {robot.NUM_JOINTS}"
+        )
+    if not adaptive and model.config.latent_dim:
+        raise ValueError("a model with a condition latent needs adaptive=True")
+    if condition_centers is not None and not adaptive:
+        raise ValueError("condition_centers needs adaptive=True")
+    if config.stance_after_loss is not None and adaptive:
+        raise ValueError(
+            "stance_after_loss is for an expert; a meta-controller's "
+            "condition centres come from its conditions"
+        )
+
+
+def _copy_of(model: ForwardModel) -> ForwardModel:
+    """A separate model with `model`'s weights."""
+    copy = ForwardModel(model.config)
+    copy.load_state_dict(model.state_dict())
+    return copy
+
+
 def resolve_expert(spec: str) -> Path:
     """The directory of an expert: a name under models/learned/experts, or a path."""
     return resolve_learned(spec, "experts", EXPERT_MODEL_FILE)
@@ -202,13 +236,11 @@ def shipped_experts() -> list[str]:
 def load_expert(directory: Path, *, device: str = "cpu") -> tuple[ForwardModel, MpcConfig]:
     """The forward model and MPC configuration an expert directory holds; a ValueError
     naming the file and the field where either is missing or wrong."""
-    from drake_metaloco.blocks.controllers import checked_planner_options
-
     model = ForwardModel.load(directory / EXPERT_MODEL_FILE, device=device)
     config_path = directory / EXPERT_CONFIG_FILE
     values = read_model_settings(config_path, ("mpc",))
     try:
-        config = checked_planner_options(MpcConfig.from_dict(values["mpc"]))
+        config = MpcConfig.from_dict(values["mpc"])
     except (ValueError, TypeError) as error:
         raise ValueError(f"{config_path}: {error}") from None
     return model, config

@@ -3,6 +3,7 @@
 from typing import Any
 
 from drake_metaloco.learning.planning.icem import ICEMPlanner
+from drake_metaloco.learning.planning.options import PLANNERS, planner_class
 from drake_metaloco.learning.planning.planners import (
     CrossEntropyPlanner,
     MPPIPlanner,
@@ -10,19 +11,17 @@ from drake_metaloco.learning.planning.planners import (
     RandomShootingPlanner,
 )
 
-PLANNERS: dict[str, type[Planner]] = {
-    "random_shooting": RandomShootingPlanner,
-    "cem": CrossEntropyPlanner,
-    "mppi": MPPIPlanner,
-    "icem": ICEMPlanner,
-}
+__all__ = [
+    "PLANNERS",
+    "CrossEntropyPlanner",
+    "ICEMPlanner",
+    "MPPIPlanner",
+    "Planner",
+    "RandomShootingPlanner",
+    "make_planner",
+]
 
 
 def make_planner(name: str, **kwargs: Any) -> Planner:
     """Build the planner called ``name`` (see ``PLANNERS``) from keyword arguments."""
-    try:
-        planner_class = PLANNERS[name]
-    except KeyError:
-        valid = ", ".join(sorted(PLANNERS))
-        raise ValueError(f"unknown planner {name!r}; valid names: {valid}") from None
-    return planner_class(**kwargs)
+    return planner_class(name)(**kwargs)

@@ -28,6 +28,8 @@ class ICEMPlanner(WarmStartedPlanner):
     ``return_mean_elites``.
     """
 
+    budget_options = ("population", "iterations", "horizon")  # 2 540 rows per step
+
     def __init__(
         self,
         *planning: Any,

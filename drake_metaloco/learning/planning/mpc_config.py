@@ -2,7 +2,9 @@
 
 An `MpcConfig` is what an expert ships besides its weights (in `expert.json`): the
 planner and its options, the reward's weights and the action limits. It is plain data,
-so training, evaluation and the Drake MPC block build the same planner from it.
+so training, evaluation and the Drake MPC block build the same planner from it. Its
+planner options are checked and typed by `options.checked_planner_options`, whether they
+come from a file (`MpcConfig.from_dict`) or a controller's name (`with_planner_overrides`).
 """
 
 from __future__ import annotations
@@ -15,10 +17,15 @@ import numpy as np
 import torch
 
 from drake_metaloco.learning.planning import make_planner
+from drake_metaloco.learning.planning.options import (
+    DEFAULT_PLANNER,
+    checked_planner_options,
+    planner_budget,
+)
 from drake_metaloco.learning.planning.planners import Planner
 from drake_metaloco.learning.planning.reward import StateIndices, WalkingReward
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, ConstrainedActionSampler
-from drake_metaloco.learning.settings import RecipeError, check_range, check_types
+from drake_metaloco.learning.settings import check_fields, check_range, check_types
 
 #: Model rows one control step may evaluate (candidates × horizon × iterations): the
 #: shipped planners use 1 000 to 10 000; beyond this a step's tensors outgrow memory.
@@ -29,13 +36,13 @@ MAX_MODEL_ROWS_PER_STEP = 1_000_000
 class MpcConfig:
     """The planner, its options and the reward, at the paper's 50 Hz.
 
-    The default is the planner that walked on this 2-core machine (CEM, 4 × 250 × 10:
-    10 000 model rows per step, the same budget as random shooting 1000 × 10).
+    The default is the planner that walked on this 2-core machine, CEM at its budget
+    (`options.planner_budget`: 10 000 model rows per step, as random shooting's).
     """
 
-    planner: str = "cem"
+    planner: str = DEFAULT_PLANNER
     planner_options: dict[str, Any] = dataclasses.field(
-        default_factory=lambda: {"population": 250, "iterations": 4, "horizon": 10}
+        default_factory=lambda: planner_budget(DEFAULT_PLANNER)
     )
     reward_options: dict[str, Any] = dataclasses.field(default_factory=dict)
     constrained: bool = True
@@ -60,13 +67,9 @@ class MpcConfig:
     @classmethod
     def from_dict(cls, values: dict[str, Any], where: str = "mpc") -> MpcConfig:
         """The settings `values` hold (a recipe's `mpc`, an expert.json's); a ValueError
-        naming the field (`where`.NAME) for an unknown one, a wrong type or range."""
-        if not isinstance(values, dict):
-            raise RecipeError(f"{where} must be a mapping, got {values!r}")
-        names = {field.name for field in dataclasses.fields(cls)}
-        unknown = set(values) - names
-        if unknown:
-            raise ValueError(f"unknown MPC settings {sorted(unknown)}; valid: {sorted(names)}")
+        naming the field (`where`.NAME) for an unknown one, a wrong type or range, or
+        the planner option. Without `planner_options`: the planner's budget."""
+        check_fields(cls, values, where)
         values = dict(values)  # the caller's mapping is left as it was
         if values.get("action_half_range") is not None:
             try:
@@ -90,7 +93,24 @@ class MpcConfig:
         for name in ("control_period_s", "max_velocity", "max_acceleration", "max_jerk"):
             if name in values:
                 check_range(values[name], f"{where}.{name}", 0.0, math.inf, above_low=True)
+        planner = values.get("planner", DEFAULT_PLANNER)
+        if "planner_options" not in values:
+            values["planner_options"] = planner_budget(planner)
+        values["planner_options"] = checked_planner_options(planner, values["planner_options"])
         return cls(**values)
+
+
+def with_planner_overrides(config: MpcConfig, overrides: dict[str, Any]) -> MpcConfig:
+    """`config` with `planner` and planner options replaced (e.g. a controller name's
+    `?planner=icem&horizon=20`), checked as a file's are; another planner than the
+    configured one starts from its own defaults."""
+    if not overrides:
+        return config
+    overrides = dict(overrides)
+    planner = overrides.pop("planner", config.planner)
+    options = dict(config.planner_options) if planner == config.planner else {}
+    checked = checked_planner_options(planner, overrides)
+    return dataclasses.replace(config, planner=planner, planner_options=options | checked)
 
 
 def joint_angles_or_none(values: Any, what: str) -> tuple[float, ...] | None:

@@ -111,6 +111,10 @@ class Planner(ABC):
 
     #: Model rows evaluated per call of ``plan`` (the budget planners are compared at).
     model_evaluations_per_step: int
+    #: The options that set ``model_evaluations_per_step``: at their defaults, the budget
+    #: a planner trains and plans with unless told otherwise (``options.planner_budget``);
+    #: 10 000 rows per step for random shooting, CEM and MPPI, equal for comparison.
+    budget_options: tuple[str, ...] = ()
     #: The model's predicted return of the sequence the last action came from.
     last_predicted_return: float = math.nan
 
@@ -237,6 +241,8 @@ class _SamplingPlanner(Planner):
 class RandomShootingPlanner(_SamplingPlanner):
     """The paper's Algorithm 2: best of ``num_sequences`` smooth random sequences."""
 
+    budget_options = ("num_sequences", "horizon")
+
     def __init__(
         self,
         *planning: Any,
@@ -330,6 +336,8 @@ class CrossEntropyPlanner(WarmStartedPlanner):
     of the best sequence seen, or of the final elite mean with ``return_mean_elites``.
     """
 
+    budget_options = ("population", "iterations", "horizon")
+
     def __init__(
         self,
         *planning: Any,
@@ -391,6 +399,8 @@ class MPPIPlanner(WarmStartedPlanner):
     by softmax(return / temperature). Returns the mean's first action; warm-started like
     CEM. ``last_predicted_return`` is the best sampled sequence's return.
     """
+
+    budget_options = ("num_sequences", "horizon", "iterations")
 
     def __init__(
         self,
