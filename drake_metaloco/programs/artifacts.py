@@ -1,16 +1,21 @@
-"""What every program writes the same way: atomic files, the git commit, portable paths."""
+"""What every program writes the same way: atomic files, JSON, safe file names, the git
+commit, portable paths."""
 
 from __future__ import annotations
 
 import contextlib
+import csv
 import fcntl
+import io
+import json
+import math
 import os
 import signal
 import stat
 import subprocess
 import tempfile
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -192,6 +197,38 @@ def atomic_write_file(path: Path, write: Callable[[Path], Any]) -> None:
 def atomic_torch_save(value: Any, path: Path) -> None:
     """`torch.save` to a temporary file beside `path`, then renamed into place."""
     atomic_write_file(path, lambda temporary: torch.save(value, temporary))
+
+
+def atomic_write_csv(path: Path, rows: Iterable[dict[str, Any]], columns: Sequence[str]) -> None:
+    """Writes a CSV of a header of `columns` and these rows (a missing field empty) whole
+    or not at all, as `atomic_write_text` does."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, restval="")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def json_text(value: Any) -> str:
+    """`value` as the programs write JSON: indented, ending in a newline, a non-finite
+    float as null (JSON has no NaN or infinity) and every key a string."""
+    return json.dumps(_json_safe(value), indent=2) + "\n"
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(key): _json_safe(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(item) for item in value]
+    return value
+
+
+def safe_file_name(name: str) -> str:
+    """`name` with every character but letters, digits, "-", "_" and "." made "_": a name
+    that is one file on any system (no folders, no shell characters)."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
 def git_commit() -> str:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import io
 import json
 import sys
 import time
@@ -27,7 +26,7 @@ import torch
 from tqdm import tqdm
 
 from drake_metaloco import robot
-from drake_metaloco.blocks.controllers import DEFAULT_TORCH_THREADS, set_torch_threads
+from drake_metaloco.blocks.controllers import set_torch_threads
 from drake_metaloco.blocks.controllers.meta_adapter import META_CONFIG_FILE, META_MODEL_FILE
 from drake_metaloco.blocks.controllers.mpc import (
     EXPERT_CONFIG_FILE,
@@ -39,8 +38,10 @@ from drake_metaloco.learning.dataset import TransitionDataset
 from drake_metaloco.learning.meta.adaptation import AdaptationConfig
 from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_train
 from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardModelConfig
+from drake_metaloco.learning.models.meta_model import MetaModel
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
 from drake_metaloco.programs.artifacts import (
+    atomic_write_csv,
     atomic_write_file,
     atomic_write_text,
     check_output_folder,
@@ -131,42 +132,15 @@ def run_meta_training(
     """
     if len(set(experts)) != len(experts) or not experts:
         raise MetaTrainingError(f"need distinct experts, got {experts}")
-    datasets, directories = load_expert_datasets(experts)
-    conditions = expert_conditions(experts, datasets, directories, mirror)
-    _, mpc_config = load_expert(directories[0])  # the planner the experts walked with
+    directories, conditions, mpc_config = _conditions_and_planner(experts, mirror, planner_options)
     # Boxes come from the conditions' centres, not from an expert's loss signal.
     mpc_config = dataclasses.replace(mpc_config, stance_after_loss=None)
-    if planner_options:
-        mpc_config = _with_planner_options(mpc_config, planner_options)
     adaptation = adaptation or AdaptationConfig()
     out.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(
-        total=config.outer_iterations,
-        disable=not progress,
-        desc="reptile",
-        unit="iteration",
-        file=sys.stderr,
-    )
-    log_rows: list[dict[str, Any]] = []
-
-    def report(iteration: int, info) -> None:
-        losses = {name: float(value) for name, value in info["losses"].items()}
-        log_rows.append({"iteration": iteration, "meta_step": info["meta_step"], **losses})
-        bar.n = iteration
-        bar.set_postfix({name: f"{value:.3g}" for name, value in losses.items()})
-        bar.refresh()
-
     commit = git_commit()  # the code that runs, read before a long run lets HEAD move
     start = time.perf_counter()
-    meta_model = meta_train(
-        [condition.dataset for condition in conditions],
-        config,
-        condition_names=[condition.name for condition in conditions],
-        progress=report,
-    )
+    meta_model, log_rows = _meta_train_with_progress(conditions, config, progress)
     wall_time = time.perf_counter() - start
-    bar.n = config.outer_iterations
-    bar.close()
     recipe = MetaTrainingRecipe(
         list(experts),
         mirror,
@@ -196,13 +170,41 @@ def run_meta_training(
     }
     atomic_write_text(out / META_CONFIG_FILE, json.dumps(settings, indent=2, default=str) + "\n")
     if log_rows:
-        buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=list(log_rows[-1]), restval="")
-        writer.writeheader()
-        writer.writerows(log_rows)
-        atomic_write_text(out / META_LOG_FILE, buffer.getvalue())
+        atomic_write_csv(out / META_LOG_FILE, log_rows, list(log_rows[-1]))
         plot_meta_learning_curve(out / META_LOG_FILE, out / META_CURVE_FILE)
     return provenance
+
+
+def _meta_train_with_progress(
+    conditions: list[Condition], config: ReptileConfig, progress: bool
+) -> tuple[MetaModel, list[dict[str, Any]]]:
+    """Reptile on the conditions' data, its iterations on a progress bar (if `progress`);
+    returns the meta-model and the log: each iteration's inner-loop loss per condition."""
+    bar = tqdm(
+        total=config.outer_iterations,
+        disable=not progress,
+        desc="reptile",
+        unit="iteration",
+        file=sys.stderr,
+    )
+    log_rows: list[dict[str, Any]] = []
+
+    def report(iteration: int, info) -> None:
+        losses = {name: float(value) for name, value in info["losses"].items()}
+        log_rows.append({"iteration": iteration, "meta_step": info["meta_step"], **losses})
+        bar.n = iteration
+        bar.set_postfix({name: f"{value:.3g}" for name, value in losses.items()})
+        bar.refresh()
+
+    meta_model = meta_train(
+        [condition.dataset for condition in conditions],
+        config,
+        condition_names=[condition.name for condition in conditions],
+        progress=report,
+    )
+    bar.n = config.outer_iterations
+    bar.close()
+    return meta_model, log_rows
 
 
 def plot_meta_learning_curve(log_path: Path, path: Path) -> None:
@@ -248,11 +250,7 @@ def run_pooled_training(
         raise MetaTrainingError(f"need distinct experts, got {experts}")
     if epochs < 1:
         raise MetaTrainingError(f"pooled_epochs must be at least 1, got {epochs}")
-    datasets, directories = load_expert_datasets(experts)
-    conditions = expert_conditions(experts, datasets, directories, mirror)
-    _, mpc_config = load_expert(directories[0])
-    if planner_options:
-        mpc_config = _with_planner_options(mpc_config, planner_options)
+    directories, conditions, mpc_config = _conditions_and_planner(experts, mirror, planner_options)
     pooled = TransitionDataset(OBSERVATION_SIZE, robot.NUM_JOINTS)
     for condition in conditions:
         for index in range(condition.dataset.num_episodes):
@@ -269,7 +267,6 @@ def run_pooled_training(
     losses = fit_forward_model(
         model, pooled, epochs=epochs, generator=torch.Generator().manual_seed(seed)
     )
-    wall_time = time.perf_counter() - start
     recipe = MetaTrainingRecipe(
         list(experts),
         mirror,
@@ -278,6 +275,7 @@ def run_pooled_training(
         reptile=ReptileConfig(seed=seed),
         planner_options=dict(planner_options or {}),
     )
+    wall_time = time.perf_counter() - start
     provenance = {
         **_provenance(recipe, out, commit, wall_time, directories, conditions),
         "train_loss": losses["train_loss"],
@@ -288,6 +286,19 @@ def run_pooled_training(
     expert = {"mpc": mpc_config.to_dict(), "training": provenance}
     atomic_write_text(out / EXPERT_CONFIG_FILE, json.dumps(expert, indent=2) + "\n")
     return provenance
+
+
+def _conditions_and_planner(
+    experts: list[str], mirror: bool, planner_options: dict[str, Any] | None
+) -> tuple[list[Path], list[Condition], MpcConfig]:
+    """The experts' directories, their conditions (their data, `mirror`ed if asked) and
+    the planner the first expert walked with, `planner_options` merged over its own."""
+    datasets, directories = load_expert_datasets(experts)
+    conditions = expert_conditions(experts, datasets, directories, mirror)
+    _, mpc_config = load_expert(directories[0])
+    if planner_options:
+        mpc_config = _with_planner_options(mpc_config, planner_options)
+    return directories, conditions, mpc_config
 
 
 def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> MpcConfig:
@@ -372,12 +383,6 @@ def _run_recipe(recipe: MetaTrainingRecipe, out: Path) -> tuple[dict[str, Any], 
 
 def main(argv: list[str] | None = None) -> int:
     parser = recipe_parser(__name__, __doc__, "meta-training", "reptile.outer_iterations=20000")
-    parser.add_argument(
-        "--threads",
-        type=int,
-        default=DEFAULT_TORCH_THREADS,
-        help=f"torch threads (default {DEFAULT_TORCH_THREADS}, the threading rule)",
-    )
     args = parser.parse_args(argv)
     try:
         set_torch_threads(args.threads)

@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from drake_metaloco.blocks.controllers import DEFAULT_TORCH_THREADS
 from drake_metaloco.learning.settings import (  # noqa: F401 (the programs' one check)
     RecipeError,
     build,
@@ -29,7 +30,8 @@ RECIPE_FILE = "recipe.yaml"
 
 
 def recipe_parser(module: str, doc: str, what: str, example: str) -> argparse.ArgumentParser:
-    """The command line of the program `module` run by a recipe: --recipe, --set, --out."""
+    """The command line of the program `module` run by a recipe: --recipe, --set, --out
+    and --threads."""
     parser = ProgramParser(
         module=module, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -42,6 +44,12 @@ def recipe_parser(module: str, doc: str, what: str, example: str) -> argparse.Ar
         help=f"a recipe setting over the file, e.g. {example}",
     )
     parser.add_argument("--out", type=Path, required=True, help="the output directory")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=DEFAULT_TORCH_THREADS,
+        help=f"torch threads (default {DEFAULT_TORCH_THREADS}, the threading rule)",
+    )
     return parser
 
 

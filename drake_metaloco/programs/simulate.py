@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import logging
-import math
 import sys
 from pathlib import Path
 
@@ -36,6 +34,8 @@ from drake_metaloco.programs.artifacts import (
     check_output_file,
     interrupted,
     is_regular_or_new,
+    json_text,
+    safe_file_name,
 )
 from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.scenario import (
@@ -86,8 +86,7 @@ def default_replay_path(
     if scenario_text or scenario_file:
         digest = hashlib.sha1(f"{scenario_file}|{scenario_text}".encode()).hexdigest()[:8]
         name += f"_{digest}"
-    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
-    return Path("outputs") / f"{safe}.html"
+    return Path("outputs") / f"{safe_file_name(name)}.html"
 
 
 def scenario_controller(scenario: Scenario) -> str:
@@ -165,11 +164,33 @@ def _write_condition_series(path: Path, extras: dict) -> None:
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
-def _summary(metrics: dict) -> str:
+def _overrides(args: argparse.Namespace, scenario: Scenario) -> list[str]:
+    """What the command line set over the named scenario, as the summary says it."""
+    overrides = []
+    if args.scenario_file is not None:
+        overrides.append(f"scenario file {args.scenario_file}")
+    if args.scenario_text:
+        overrides.append(f"scenario text {args.scenario_text}")
+    if args.controller:
+        name, _, options = args.controller.partition("?")
+        own = scenario_controller(scenario)
+        if name != own.partition("?")[0]:
+            overrides.append(f"controller {name} (the scenario's: {own})")
+        if options:
+            overrides.append("controller options " + ", ".join(options.split("&")))
+    if args.duration is not None:
+        overrides.append(
+            f"duration {args.duration:g} s (the scenario's: {scenario.duration_s:g} s)"
+        )
+    return overrides
+
+
+def _summary(metrics: dict, overrides: list[str] | None = None) -> str:
     fell = f"fell at {metrics['fell_at_s']:.2f} s" if metrics["fell"] else "did not fall"
     lines = [
         f"{metrics['scenario']} with {metrics['controller']} (seed {metrics['seed']}): "
         f"{metrics['duration_s']:.2f} s simulated, {fell}",
+        *([f"  overrides: {'; '.join(overrides)}"] if overrides else []),
         f"  distance {metrics['distance_m']:+.3f} m, lateral drift "
         f"{metrics['lateral_drift_m']:+.3f} m, mean forward velocity "
         f"{metrics['mean_forward_velocity_mps']:+.3f} m/s",
@@ -264,9 +285,9 @@ def main(argv: list[str] | None = None) -> int:
             condition_series_path=_condition_series_path(args.metrics_json),
             progress=sys.stderr.isatty(),
         )
-        print(_summary(metrics))
+        print(_summary(metrics, _overrides(args, scenario)))
         if args.metrics_json is not None:
-            atomic_write_text(args.metrics_json, json.dumps(_json_safe(metrics), indent=2) + "\n")
+            atomic_write_text(args.metrics_json, json_text(metrics))
     except (ScenarioError, ControllerError, OutputError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -287,16 +308,6 @@ def _condition_series_path(metrics_json: Path | None) -> Path | None:
     if metrics_json is None or not is_regular_or_new(metrics_json):
         return None
     return metrics_json.with_suffix(".conditions.csv")
-
-
-def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {key: _json_safe(item) for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(item) for item in value]
-    return value
 
 
 if __name__ == "__main__":

@@ -16,8 +16,6 @@ refused). The output directory is an expert: `model.pt` + `expert.json` + the re
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import sys
 import time
@@ -50,6 +48,7 @@ from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
 from drake_metaloco.programs.artifacts import (
     OutputError,
     atomic_torch_save,
+    atomic_write_csv,
     atomic_write_file,
     atomic_write_text,
     check_output_folder,
@@ -286,11 +285,7 @@ class Trainer:
         self.git_commits = [*checkpoint.get("git_commits", []), git_commit()]
 
     def _write_log(self) -> None:
-        buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=LOG_COLUMNS)
-        writer.writeheader()
-        writer.writerows(self.rows)
-        atomic_write_text(self.out / LOG_FILE, buffer.getvalue())
+        atomic_write_csv(self.out / LOG_FILE, self.rows, LOG_COLUMNS)
 
     def _write_expert(self) -> None:
         metadata = {
@@ -431,9 +426,7 @@ def _train(config: TrainingConfig, out: Path, *, resume: bool, progress: bool) -
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = recipe_parser(__name__, __doc__, "training", "episodes=100 or mpc.planner=icem")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
-    return parser
+    return recipe_parser(__name__, __doc__, "training", "episodes=100 or mpc.planner=icem")
 
 
 def recipe_for(recipe: Path | None, overrides: list[str], out: Path) -> tuple[TrainingConfig, bool]:

@@ -14,12 +14,12 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import functools
 import json
-import math
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ from drake_metaloco.programs.artifacts import (
     atomic_write_text,
     check_output_folder,
     interrupted,
+    json_text,
     output_lock,
     refuse_finished,
 )
@@ -42,6 +43,7 @@ from drake_metaloco.scenario import ScenarioError, check_duration
 from drake_metaloco.studies.registry import STUDIES, get_study, seeds
 from drake_metaloco.studies.runner import (
     SERIES_DIR,
+    EpisodeTask,
     EvaluationError,
     check_executor,
     run_tasks,
@@ -88,48 +90,34 @@ def evaluate(
     out = out or default_output(study_name, episodes, seed, duration_s, study.default_episodes)
     check_output_folder(out)
     refuse_finished(out, files=FINISHED_MODEL_FILES, instead="choose another --out")
+    run_episodes = functools.partial(
+        run_tasks,
+        workers=workers,
+        progress=progress,
+        executor=executor,
+        ray_address=ray_address,
+        threads=threads,
+    )
+    if executor == "local":
+        where = f"{workers} local worker process(es)"
+    else:
+        where = f"Ray at {ray_address}" if ray_address else f"a local Ray of {workers} CPU(s)"
     with output_lock(out):  # one study run per folder at a time
-        return _evaluate_in(
-            study,
-            out,
-            options,
-            rerun_rows=rerun_rows,
-            workers=workers,
-            progress=progress,
-            executor=executor,
-            ray_address=ray_address,
-            threads=threads,
-        )
+        return _evaluate_in(study, out, options, rerun_rows, run_episodes, where)
 
 
 def _evaluate_in(
     study: Any,
     out: Path,
     options: dict[str, Any],
-    *,
     rerun_rows: Sequence[str],
-    workers: int,
-    progress: bool,
-    executor: str,
-    ray_address: str | None,
-    threads: int | None,
+    run_episodes: Callable[..., None],
+    where: str,
 ) -> dict[str, Any]:
-    """`evaluate` in the folder it holds."""
-    study_name, episodes, seed, duration_s = (
-        options[key] for key in ("study", "episodes", "seed", "duration_s")
-    )
+    """`evaluate` in the folder it holds: `run_episodes` is `run_tasks` on the executor
+    that `where` names."""
     _check_same_options(out, options)
-    all_tasks = [
-        dataclasses.replace(task, duration_s=duration_s or task.duration_s)
-        for task in study.tasks(episodes, seed)
-    ]
-    rows_of_study = list(dict.fromkeys(task.row for task in all_tasks))
-    unknown_rows = [row for row in rerun_rows if row not in rows_of_study]
-    if unknown_rows:
-        raise EvaluationError(
-            f"no row {unknown_rows[0]!r} in study {study_name!r}; valid rows: "
-            + ", ".join(rows_of_study)
-        )
+    all_tasks = _study_tasks(study, options, rerun_rows)
     check_episode_rows(out / "episodes.csv")
     table = EpisodeTable(out / "episodes.csv")
     rerun_keys = {task.key for task in all_tasks if task.row in rerun_rows}
@@ -139,7 +127,7 @@ def _evaluate_in(
         saved = _read_json(out / "summary.json")
         return saved | {"episodes_run_this_run": 0, "unchanged": True, "out": str(out)}
     (out / SERIES_DIR).mkdir(parents=True, exist_ok=True)
-    options_text = json.dumps(options, indent=2) + "\n"
+    options_text = json_text(options)
     if not (out / OPTIONS_FILE).is_file() or (out / OPTIONS_FILE).read_text() != options_text:
         atomic_write_text(out / OPTIONS_FILE, options_text)
     _check_controllers({task.controller for task in tasks})  # before anything is removed
@@ -148,26 +136,50 @@ def _evaluate_in(
         for key in rerun_keys:
             (out / SERIES_DIR / series_file_name(key)).unlink(missing_ok=True)
     start = time.perf_counter()
-    run_tasks(
-        tasks,
-        workers=workers,
-        series_dir=out / SERIES_DIR,
-        done=table.append,
-        progress=progress,
-        executor=executor,
-        ray_address=ray_address,
-        threads=threads,
-    )
+    run_episodes(tasks, series_dir=out / SERIES_DIR, done=table.append)
     wall_time = time.perf_counter() - start
     wanted = {task.key for task in all_tasks}
     rows = [row for row in table.rows if row["key"] in wanted]
-    body, summary = study.report(rows, out)
-    if executor == "local":
-        where = f"{workers} local worker process(es)"
-    else:
-        where = f"Ray at {ray_address}" if ray_address else f"a local Ray of {workers} CPU(s)"
+    this_run = (
+        f"This run: {len(tasks)} episodes in {wall_time:.0f} s on {where}.\n"
+        if tasks
+        else f"All {len(all_tasks)} episodes were in `episodes.csv` already; none ran now.\n"
+    )
+    summary = _write_report(study, out, options, rows, this_run)
     summary["wall_time_s_this_run"] = wall_time
     summary["episodes_run_this_run"] = len(tasks)
+    atomic_write_text(out / "summary.json", json_text(summary))
+    return summary | {"out": str(out)}
+
+
+def _study_tasks(
+    study: Any, options: dict[str, Any], rerun_rows: Sequence[str]
+) -> list[EpisodeTask]:
+    """The study's episodes for these options (`duration_s` shortens each); an
+    EvaluationError for a row to run again that the study does not have."""
+    all_tasks = [
+        dataclasses.replace(task, duration_s=options["duration_s"] or task.duration_s)
+        for task in study.tasks(options["episodes"], options["seed"])
+    ]
+    rows_of_study = list(dict.fromkeys(task.row for task in all_tasks))
+    unknown_rows = [row for row in rerun_rows if row not in rows_of_study]
+    if unknown_rows:
+        raise EvaluationError(
+            f"no row {unknown_rows[0]!r} in study {options['study']!r}; valid rows: "
+            + ", ".join(rows_of_study)
+        )
+    return all_tasks
+
+
+def _write_report(
+    study: Any, out: Path, options: dict[str, Any], rows: list[dict[str, Any]], this_run: str
+) -> dict[str, Any]:
+    """Writes `report.md` of the study's episode rows, ending in `this_run` (what ran now
+    and where); returns the study's summary of them."""
+    study_name, episodes, seed, duration_s = (
+        options[key] for key in ("study", "episodes", "seed", "duration_s")
+    )
+    body, summary = study.report(rows, out)
     report = (
         f"# Study `{study_name}`\n\n{study.description}.\n\n"
         f"{_episodes_line(episodes, seed, duration_s)} Success = the whole episode "
@@ -176,15 +188,10 @@ def _evaluate_in(
         f"--seed {seed}{f' --duration {duration_s:g}' if duration_s else ''} --out {out}\n\n"
         f"{body}\n\n"
         f"{_speed_section(out)}"
-        + (
-            f"This run: {len(tasks)} episodes in {wall_time:.0f} s on {where}.\n"
-            if tasks
-            else f"All {len(all_tasks)} episodes were in `episodes.csv` already; none ran now.\n"
-        )
+        f"{this_run}"
     )
     atomic_write_text(out / "report.md", report)
-    atomic_write_text(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
-    return summary | {"out": str(out)}
+    return summary
 
 
 def _episodes_line(episodes: int, seed: int, duration_s: float | None) -> str:
@@ -340,16 +347,6 @@ def _check_controllers(controllers: set[str]) -> None:
 
     for controller in sorted(controllers):
         make_controller(controller)
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def main(argv: list[str] | None = None) -> int:

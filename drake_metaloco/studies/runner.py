@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from drake_metaloco.programs.artifacts import atomic_write_file, safe_file_name
+
 SERIES_DIR = "series"
 
 
@@ -44,8 +46,7 @@ class EpisodeTask:
 
 def series_file_name(key: str) -> str:
     """The file of an episode's time series, from its task key."""
-    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in key)
-    return f"{safe}.npz"
+    return f"{safe_file_name(key)}.npz"
 
 
 def task_fields(row: dict[str, Any]) -> dict[str, Any]:
@@ -260,7 +261,4 @@ def _ray_results(
 
 def _write_series(path: Path, series: dict[str, np.ndarray]) -> None:
     """Writes a series file atomically: a study interrupted mid-write leaves none."""
-    partial = path.with_name(path.name + ".partial")
-    with partial.open("wb") as file:
-        np.savez_compressed(file, **series)
-    partial.replace(path)
+    atomic_write_file(path, lambda temporary: np.savez_compressed(temporary, **series))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -101,6 +101,19 @@ def grid_cell(
         return "–"
     summary.setdefault(label, {})[column] = cell_summary(cell)
     return format_cell(summary[label][column])
+
+
+def grid_table(
+    episodes: Rows, labels: Iterable[str], columns: Sequence[str], corner: str
+) -> tuple[list[str], dict[str, Any]]:
+    """A Markdown table of a row per label and a cell per column (`corner` heads the
+    labels), and its summary: `summary[label][column]` of each cell with episodes."""
+    groups = group_rows(episodes)
+    lines = table_head(corner, *columns)
+    summary: dict[str, Any] = {}
+    for label in labels:
+        lines.append(table_row(label, *(grid_cell(groups, summary, label, c) for c in columns)))
+    return lines, summary
 
 
 def table_row(*cells: str) -> str:

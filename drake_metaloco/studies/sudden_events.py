@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from drake_metaloco.studies import stats
 from drake_metaloco.studies.plots import bar_plot, grouped_bar_plot, likelihood_plot
 from drake_metaloco.studies.registry import (
     DEFAULT_EXPERT,
@@ -15,19 +16,6 @@ from drake_metaloco.studies.registry import (
     seeds,
 )
 from drake_metaloco.studies.runner import EpisodeTask
-from drake_metaloco.studies.stats import (
-    Rows,
-    cell_summary,
-    format_distance,
-    format_success,
-    grid_cell,
-    group_rows,
-    mean_std,
-    one_scenario_cells,
-    table_head,
-    table_row,
-    welch_p_value,
-)
 from drake_metaloco.studies.three_legs import (
     META_THREE_LEGS,
     late_leg_loss_time_s,
@@ -76,13 +64,10 @@ def _push_columns() -> list[str]:
     return ["push (4 × 10 N)", *PUSH_DIRECTIONS]
 
 
-def _push_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
-    groups = group_rows(rows)
+def _push_report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    labels = [label for label, _ in PUSH_ROWS]
     columns = _push_columns()
-    lines = table_head("controller", *columns)
-    summary: dict[str, Any] = {}
-    for label, _ in PUSH_ROWS:
-        lines.append(table_row(label, *(grid_cell(groups, summary, label, c) for c in columns)))
+    lines, summary = stats.grid_table(rows, labels, columns, "controller")
     low, high = PUSH_WINDOW_S
     lines.append(
         f"\nOne push of {PUSH_FORCE_N:g} N for {PUSH_DURATION_S:g} s on the base, at a time "
@@ -90,11 +75,7 @@ def _push_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
         "4, 6 and 8 s beside it. Success: no fall in the episode."
     )
     grouped_bar_plot(
-        summary,
-        [label for label, _ in PUSH_ROWS],
-        columns,
-        out / "distance_per_push.png",
-        "one 15 N push of 0.2 s",
+        summary, labels, columns, out / "distance_per_push.png", "one 15 N push of 0.2 s"
     )
     return "\n".join(lines), summary
 
@@ -144,8 +125,8 @@ def _up_past(row: dict[str, Any], time_s: float) -> bool:
     return not row["fell"] or (fell_at not in (None, "") and float(fell_at) > time_s)
 
 
-def _all_at_once_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
-    lines = table_head(
+def _all_at_once_report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    lines = stats.table_head(
         "controller",
         "success",
         "distance in 20 s",
@@ -153,8 +134,8 @@ def _all_at_once_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
         "time up",
     )
     summary: dict[str, Any] = {}
-    for label, cell in one_scenario_cells(rows, ALL_AT_ONCE_ROWS, ALL_AT_ONCE):
-        entry = summary[label] = cell_summary(cell)
+    for label, cell in stats.one_scenario_cells(rows, ALL_AT_ONCE_ROWS, ALL_AT_ONCE):
+        entry = summary[label] = stats.cell_summary(cell)
         survived = [
             sum(_up_past(row, time + 0.5) for row in cell) / len(cell)
             for _, time in ALL_AT_ONCE_EVENTS
@@ -162,20 +143,20 @@ def _all_at_once_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
         entry["survived_each_event"] = dict(
             zip((name for name, _ in ALL_AT_ONCE_EVENTS), survived, strict=True)
         )
-        up = mean_std(row["duration_s"] for row in cell)[0]
+        up = stats.mean_std(row["duration_s"] for row in cell)[0]
         lines.append(
-            table_row(
+            stats.table_row(
                 label,
-                format_success(entry),
-                format_distance(entry),
+                stats.format_success(entry),
+                stats.format_distance(entry),
                 *(f"{share * 100:.0f} %" for share in survived),
                 f"{up:.1f} s",
             )
         )
-    groups = group_rows(rows)
+    groups = stats.group_rows(rows)
     first, default = ALL_AT_ONCE_ROWS[0][0], "default expert"
     if (first, ALL_AT_ONCE) in groups and (default, ALL_AT_ONCE) in groups:
-        p = welch_p_value(
+        p = stats.welch_p_value(
             *([r["distance_m"] for r in groups[(label, ALL_AT_ONCE)]] for label in (first, default))
         )
         summary["p_value_distance"] = p

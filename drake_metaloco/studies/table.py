@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import csv
-import os
 from pathlib import Path
 from typing import Any
+
+from drake_metaloco.programs.artifacts import atomic_write_csv
 
 _TEXT_COLUMNS = ("row", "column", "controller", "scenario", "scenario_text", "key")
 
@@ -63,12 +64,7 @@ class EpisodeTable:
 
     def _rewrite(self, text_rows: list[dict[str, str]]) -> None:
         """Replaces the file, atomically, by the header and these rows."""
-        temporary = self.path.with_name(self.path.name + ".tmp")
-        with temporary.open("w", newline="") as file:
-            writer = csv.DictWriter(file, fieldnames=self._columns, restval="")
-            writer.writeheader()
-            writer.writerows(text_rows)
-        os.replace(temporary, self.path)
+        atomic_write_csv(self.path, text_rows, self._columns or [])
 
 
 def episode_outcomes(path: Path) -> dict[str, dict[str, Any]]:

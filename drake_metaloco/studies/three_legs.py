@@ -36,6 +36,7 @@ from drake_metaloco.studies.stats import (
     format_mean_std,
     format_success,
     grid_cell,
+    grid_table,
     group_rows,
     mean_std,
     one_scenario_cells,
@@ -330,13 +331,9 @@ def _mirror_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
 
 
 def _mirror_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
-    groups = group_rows(rows)
+    labels = [label for label, _ in MIRROR_ROWS]
     columns = [column for column, _ in MIRROR_COLUMNS]
-    lines = table_head("controller", *columns)
-    summary: dict[str, Any] = {}
-    for label, _ in MIRROR_ROWS:
-        cells = [grid_cell(groups, summary, label, column) for column in columns]
-        lines.append(table_row(label, *cells))
+    lines, summary = grid_table(rows, labels, columns, "controller")
     lines.append(
         "\nThe mirrored meta-model is meta-trained on the same experts' data and its mirror "
         "image (`meta_train --mirror`): the lateral force to the right and the blocked "
@@ -344,7 +341,7 @@ def _mirror_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
     )
     grouped_bar_plot(
         summary,
-        [label for label, _ in MIRROR_ROWS],
+        labels,
         columns,
         out / "lateral_force_both_sides.png",
         "constant 3.5 N lateral force",

@@ -235,3 +235,31 @@ def test_runs_with_other_options_get_replays_of_their_own():
         default_replay_path("default", "meta:x?inner_steps=0"),
     }
     assert len(others) == 5 and plain not in others
+
+
+def test_the_summary_shows_the_overrides_applied(capsys):
+    from drake_metaloco.programs import simulate
+
+    argv = [
+        "--scenario",
+        "default",
+        "--scenario-text",
+        "{friction: {values: [0.3]}}",
+        "--controller",
+        "expert:default?population=16&iterations=1",
+        "--duration",
+        "0.1",
+        "--no-replay",
+    ]
+    assert simulate.main(argv) == 0
+    summary = capsys.readouterr().out.splitlines()
+    assert summary[1] == (
+        "  overrides: scenario text {friction: {values: [0.3]}}; controller options "
+        "population=16, iterations=1; duration 0.1 s (the scenario's: 10 s)"
+    )
+    assert simulate.main(["--controller", "stand", "--duration", "0.04", "--no-replay"]) == 0
+    summary = capsys.readouterr().out.splitlines()
+    assert summary[1] == (
+        "  overrides: controller stand (the scenario's: expert:default); "
+        "duration 0.04 s (the scenario's: 10 s)"
+    )
