@@ -88,6 +88,35 @@ def test_stance_puts_the_centre_of_mass_inside_the_three_feet_by_its_margin(leg)
     assert stance.margin_m > nominal_margin + 0.03
 
 
+def test_the_stance_command_prints_a_stance_the_robot_stands_in_on_three_legs(capsys):
+    import re
+
+    from drake_metaloco.blocks.controllers.simple import StandController
+    from drake_metaloco.programs.stance import DEFAULT_BASE_HEIGHT_M, main
+
+    assert main(["--leg", "rear_left"]) == 0
+    margins, positions = capsys.readouterr().out.splitlines()
+    nominal_mm, stance_mm = map(float, re.findall(r"([-+][0-9.]+) mm", margins))
+    assert margins.startswith("missing rear_left:")
+    assert nominal_mm < 0 and stance_mm > 40  # outside the three feet, then well inside
+    printed = np.array([float(v) for v in positions.removeprefix("joint positions:").split()])
+    assert printed.shape == (12,)
+    # The printed margin is that of the printed pose, without the named leg.
+    margin_m, *_ = evaluate_stance("rear_left", printed, DEFAULT_BASE_HEIGHT_M)
+    assert margin_m * 1e3 == pytest.approx(stance_mm, abs=0.2)
+    # What a user copies into a recipe: the robot without that lower leg stands in it,
+    # where at the nominal pose it falls.
+    scenario = load_scenario("default", text="amputations: [{leg: rear_left, start_s: 0.0}]")
+
+    def stand(pose=None):
+        controller = StandController(nominal_joint_positions=pose)
+        return EpisodeRunner(MakeScenarioDiagram(scenario, controller)).run(duration_s=1.5)
+
+    assert stand().fell
+    standing = stand(printed)
+    assert not standing.fell and standing.observations[-1, 33] > 0.12
+
+
 def test_the_mirror_of_a_stance_is_the_stance_of_the_mirrored_leg():
     front_right = optimize_three_leg_stance("front_right")
     front_left = optimize_three_leg_stance("front_left")

@@ -70,9 +70,7 @@ def test_ctrl_c_as_the_episode_starts_is_the_programs_own_line(tmp_path):
 
 def _study_in_workers(tmp_path) -> subprocess.Popen:
     """`evaluate` of 6 episodes on 2 worker processes, its own process group, once its
-    first episode is in episodes.csv (what it writes as it goes)."""
-    import time
-
+    progress bar counts the first episode (written to episodes.csv just before)."""
     command = [sys.executable, "-m", "drake_metaloco.evaluate", "--study", "velocity_tracking"]
     command += ["--episodes", "3", "--duration", "2", "--workers", "2", "--out", "out"]
     process = subprocess.Popen(
@@ -80,15 +78,17 @@ def _study_in_workers(tmp_path) -> subprocess.Popen:
         cwd=tmp_path,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
-        text=True,
+        text=True,  # tqdm's "\r" redraws read as lines
         start_new_session=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    deadline = time.monotonic() + 120
-    while not (tmp_path / "out" / "episodes.csv").exists() and process.poll() is None:
-        assert time.monotonic() < deadline, "no episode finished"
-        time.sleep(0.1)
-    return process
+    said = []
+    for line in process.stderr:
+        said.append(line)
+        if " 1/6 " in line:
+            assert (tmp_path / "out" / "episodes.csv").is_file()
+            return process
+    pytest.fail(f"no episode finished: {''.join(said)[-3000:]}")
 
 
 def test_killed_study_workers_end_without_a_traceback(tmp_path):

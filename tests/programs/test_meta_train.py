@@ -1,6 +1,11 @@
 """Meta-training end to end on tiny data, and the meta-adapter block in a diagram."""
 
+import csv
 import json
+import math
+import re
+from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -51,13 +56,28 @@ def tiny_meta_model(tiny_experts, tmp_path_factory):
     return out
 
 
-def test_meta_training_writes_a_model_with_its_provenance(tiny_meta_model):
-    settings = json.loads((tiny_meta_model / "meta.json").read_text())
-    assert settings["provenance"]["git_commit"]
-    assert settings["provenance"]["recipe"]["reptile"]["outer_iterations"] == 20
-    assert len(settings["provenance"]["transitions"]) == 2
-    assert all(count > 0 for count in settings["provenance"]["transitions"].values())
-    assert (tiny_meta_model / "meta_training_log.csv").is_file()
+def test_meta_training_writes_a_model_with_its_provenance_and_its_log(
+    tiny_meta_model, tiny_experts
+):
+    from drake_metaloco.learning.dataset import TransitionDataset
+
+    experts = [str(tiny_experts / "default"), str(tiny_experts / "slippery")]
+    provenance = json.loads((tiny_meta_model / "meta.json").read_text())["provenance"]
+    assert re.fullmatch("[0-9a-f]{40}", provenance["git_commit"])  # a commit, not "unknown"
+    assert provenance["recipe"]["reptile"]["outer_iterations"] == 20
+    # Each condition's data: all of its expert's transitions (none told of a loss).
+    assert provenance["transitions"] == {
+        expert: len(TransitionDataset.load(Path(expert) / "dataset.npz")) for expert in experts
+    }
+    # The log: a row every log_every (5) outer iterations, each condition's mean inner
+    # loss in its own column, as the learning curve plots it.
+    with (tiny_meta_model / "meta_training_log.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert [int(row["iteration"]) for row in rows] == [5, 10, 15, 20]
+    assert list(rows[0]) == ["iteration", "meta_step", *experts]
+    losses = [float(row[expert]) for row in rows for expert in experts if row[expert]]
+    assert losses and all(math.isfinite(loss) and loss > 0 for loss in losses)
+    assert (tiny_meta_model / "meta_learning_curve.png").stat().st_size > 0
 
 
 def test_planner_options_are_merged_over_the_experts_and_checked(tiny_experts, tmp_path):
@@ -131,8 +151,22 @@ def test_meta_controller_runs_in_a_diagram_and_its_likelihoods_sum_to_one(tiny_m
     assert likelihoods.shape[1] == 2
     assert np.allclose(likelihoods.sum(axis=1), 1.0)
     assert log.extras["condition_likelihoods"].shape == (len(log.actions), 2)
-    assert log.extras["adapter_step_ms_median"] > 0
-    assert log.extras["mpc_step_ms_median"] > 0
+    # One adaptation per control step, at its boundary; the likelihoods logged are what
+    # the port gave the step after (the MPC plans with them then).
+    root_context = runner.simulator.get_context()
+    adapter = controller.adapter
+    step_log = adapter.step_log(adapter.GetMyContextFromRoot(root_context))
+    times_s, logged, adapter_ms = zip(*step_log, strict=True)
+    np.testing.assert_allclose(times_s, log.times_s[:-1])
+    np.testing.assert_array_equal(log.extras["condition_likelihoods"], logged)
+    np.testing.assert_array_equal(likelihoods[1:], logged)
+    # Each step's adaptation and plan timed on its own, in milliseconds, within the
+    # episode's wall time; the medians the metrics report are of those.
+    mpc_ms = controller.mpc.step_times_ms(controller.mpc.GetMyContextFromRoot(root_context))
+    assert len(adapter_ms) == len(mpc_ms) == len(log.actions)
+    assert log.extras["adapter_step_ms_median"] == np.median(adapter_ms)
+    assert log.extras["mpc_step_ms_median"] == np.median(mpc_ms)
+    assert sum(adapter_ms) + sum(mpc_ms) <= log.wall_time_s * 1e3
 
 
 def test_meta_episode_depends_only_on_its_seed(tiny_meta_model):
@@ -143,6 +177,38 @@ def test_meta_episode_depends_only_on_its_seed(tiny_meta_model):
     assert np.array_equal(
         first.extras["condition_likelihoods"], again.extras["condition_likelihoods"]
     )
+
+
+def test_simulate_with_a_meta_model_writes_the_condition_estimates_beside_its_metrics(
+    tiny_meta_model, tiny_experts, tmp_path, capsys
+):
+    from drake_metaloco.programs import simulate
+
+    metrics_path = tmp_path / "run.json"
+    argv = ["--scenario", "slippery", "--controller", f"meta:{tiny_meta_model}"]
+    argv += ["--duration", "0.2", "--no-replay", "--metrics-json", str(metrics_path)]
+    assert simulate.main(argv) == 0
+    metrics = json.loads(metrics_path.read_text())
+    names = metrics["condition_names"]
+    assert names == [str(tiny_experts / "default"), str(tiny_experts / "slippery")]
+    assert metrics["condition_estimates_csv"] == str(tmp_path / "run.conditions.csv")
+    with (tmp_path / "run.conditions.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert list(rows[0]) == ["time_s", *(f"likelihood_{name}" for name in names), "most_likely"]
+    # A row per control step, at its time; each step's likelihoods sum to one and name
+    # the most likely condition.
+    assert [float(row["time_s"]) for row in rows] == pytest.approx([0.02 * k for k in range(10)])
+    for row in rows:
+        likelihoods = {name: float(row[f"likelihood_{name}"]) for name in names}
+        assert sum(likelihoods.values()) == pytest.approx(1.0, abs=1e-5)
+        assert likelihoods[row["most_likely"]] == max(likelihoods.values())
+    # The metrics' shares are those of the series: over the conditions, summing to one.
+    counted = Counter(row["most_likely"] for row in rows)
+    assert metrics["most_likely_condition_share"] == {
+        name: pytest.approx(counted[name] / len(rows)) for name in names
+    }
+    # The printed MPC step time is the metrics'.
+    assert f"MPC step median {metrics['mpc_step_ms_median']:.1f} ms" in capsys.readouterr().out
 
 
 def test_unknown_meta_model_names_the_choices():
@@ -248,8 +314,20 @@ def test_adaptation_can_be_switched_off_from_the_controller_spec(tiny_meta_model
     assert controller.adapter.config.inner_steps == 0
     assert controller.adapter.config.choose_condition is False
     runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("slippery"), controller))
-    log = runner.run(duration_s=0.2, seed=1)
-    assert log.extras["most_likely_condition_share"]  # likelihoods are still reported
+    planned_for = []
+
+    def record(step, root_context):
+        adapter_context = controller.adapter.GetMyContextFromRoot(root_context)
+        result = controller.adapter.GetOutputPort("adapted_model").Eval(adapter_context)
+        planned_for.append(result.condition_name)
+
+    log = runner.run(duration_s=0.2, seed=1, step_callback=record)
+    # Every step plans for the default condition (the first); the likelihoods are still
+    # reported: a share of the steps for each condition, summing to one.
+    names = controller.adapter.condition_names
+    assert planned_for == [names[0]] * len(log.times_s)
+    shares = log.extras["most_likely_condition_share"]
+    assert list(shares) == list(names) and sum(shares.values()) == pytest.approx(1.0)
     for bad, message in (("bogus=1", "bogus"), ("inner_steps=many", "needs an integer")):
         with pytest.raises(ControllerError, match=message):
             make_controller(f"meta:{tiny_meta_model}?{bad}")

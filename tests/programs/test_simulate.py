@@ -88,6 +88,49 @@ def test_metrics_json_has_the_documented_keys(tmp_path):
     assert "distance" in result.stdout
 
 
+#: 80 N from the side for 0.3 s from 0.2 s: the standing robot is thrown onto its side.
+SIDE_BLOW = "pushes: [{start_s: 0.2, duration_s: 0.3, force_N: [0.0, 80.0, 0.0]}]"
+
+
+def test_an_episode_ends_at_a_fall_unless_continue_after_fall(tmp_path):
+    from drake_metaloco.programs.simulate import main
+
+    def run(*flags):
+        argv = ["--controller", "stand", "--scenario-text", SIDE_BLOW, "--duration", "1"]
+        argv += ["--no-replay", "--metrics-json", str(tmp_path / "m.json"), *flags]
+        assert main(argv) == 0
+        return json.loads((tmp_path / "m.json").read_text())
+
+    ended = run()
+    assert ended["fell"] and 0.2 < ended["fell_at_s"] < 0.6
+    assert ended["duration_s"] == pytest.approx(ended["fell_at_s"])
+    went_on = run("--continue-after-fall")
+    assert went_on["fell"] and went_on["fell_at_s"] == ended["fell_at_s"]
+    assert went_on["duration_s"] == pytest.approx(1.0)
+    # It went on simulating: rolled far past the fall's tilt (π/4), onto its side.
+    assert went_on["max_abs_roll_rad"] > 1.2 > ended["max_abs_roll_rad"]
+
+
+def test_a_diverged_simulation_exits_3_with_one_line_and_its_metrics(tmp_path):
+    # 100 N up on a 2.3 kg robot, never ending: the base passes the divergence speed
+    # (50 m/s) after about 1.5 s.
+    rocket = "pushes: [{start_s: 0.0, duration_s: 10.0, force_N: [0.0, 0.0, 100.0]}]"
+    result = simulate(
+        *("--controller", "stand", "--scenario-text", rocket, "--duration", "3"),
+        *("--continue-after-fall", "--no-replay", "--metrics-json", "m.json"),
+        cwd=tmp_path,
+    )
+    assert result.returncode == 3, result.stderr
+    metrics = json.loads((tmp_path / "m.json").read_text())
+    assert metrics["diverged"] is True and 1.0 < metrics["diverged_at_s"] < 3.0
+    assert result.stderr.strip().splitlines() == [
+        f"error: the simulation diverged at {metrics['diverged_at_s']:.2f} s; the metrics "
+        "stop at the last sound state"
+    ]
+    assert metrics["duration_s"] < metrics["diverged_at_s"]  # the last sound state
+    assert "distance" in result.stdout  # the summary, as for any run
+
+
 def test_default_replay_path_is_printed_and_written(tmp_path):
     result = simulate("--controller", "stand", "--duration", "0.1", cwd=tmp_path)
     assert result.returncode == 0, result.stderr

@@ -62,8 +62,21 @@ def test_mpc_block_runs_in_a_diagram_and_respects_the_joint_box():
     assert np.all(log.actions >= robot.action_lower_limits() - 1e-5)
     assert np.all(log.actions <= robot.action_upper_limits() + 1e-5)
     assert np.max(np.abs(np.diff(log.actions, axis=0))) / 0.02 <= robot.VELOCITY_LIMIT + 1e-3
-    assert log.extras["mpc_step_ms_median"] > 0
     assert log.extras["mpc_model_evaluations_per_step"] == 20 * 2 * 3
+
+
+def test_the_mpc_step_time_is_each_plan_of_this_episode_in_milliseconds():
+    controller = MpcController(untrained_model(), TINY_MPC)
+    runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), controller))
+    for duration_s, steps in ((0.2, 10), (0.1, 5)):  # the second episode: its own times only
+        log = runner.run(duration_s=duration_s, seed=0)
+        context = controller.GetMyContextFromRoot(runner.simulator.get_context())
+        step_ms = controller.step_times_ms(context)
+        assert len(step_ms) == len(log.actions) == steps
+        assert log.extras["mpc_step_ms_median"] == np.median(step_ms)
+        # Milliseconds of planning: within the episode's wall time, and a fair part of it
+        # (planning is the slow part of a step).
+        assert 0.1 * log.wall_time_s * 1e3 < sum(step_ms) <= log.wall_time_s * 1e3
 
 
 def test_a_wider_action_box_reaches_further_but_stays_inside_the_joint_limits():
@@ -102,6 +115,8 @@ def test_training_runs_end_to_end_and_resume_continues_exactly(tmp_path):
     torch.manual_seed(0)
     straight = train(tiny_config(), tmp_path / "straight", progress=False)
     assert [row["controller"] for row in straight.rows] == ["random"] * 2 + ["mpc"] * 2
+    # The planning time is logged for the MPC's episodes, none for the random ones.
+    assert [row["mpc_step_ms_median"] is None for row in straight.rows] == [True] * 2 + [False] * 2
     for name in [
         "model.pt",
         "expert.json",
@@ -212,7 +227,6 @@ def test_the_same_command_continues_a_run_and_refuses_a_changed_recipe(tmp_path,
 
 def test_ctrl_c_keeps_the_last_checkpoint_and_the_same_command_continues(tmp_path):
     import signal
-    import time
 
     from drake_metaloco.programs.train import main
 
@@ -222,14 +236,19 @@ def test_ctrl_c_keeps_the_last_checkpoint_and_the_same_command_continues(tmp_pat
     process = subprocess.Popen(  # Ctrl-C's default back: see test_simulate.default_ctrl_c
         [*command, "--out", str(out)],
         stderr=subprocess.PIPE,
-        text=True,
+        text=True,  # tqdm's "\r" redraws read as lines
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline and not (out / "checkpoint.pt").exists():
-        time.sleep(0.2)
-    time.sleep(0.5)
-    process.send_signal(signal.SIGINT)
+    # The progress bar counts an episode once its checkpoint is written: Ctrl-C then
+    # lands in the second episode.
+    said = []
+    for line in process.stderr:
+        said.append(line)
+        if " 1/51 " in line:
+            process.send_signal(signal.SIGINT)
+            break
+    else:
+        pytest.fail(f"no episode finished: {''.join(said)[-3000:]}")
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr[-3000:]
     lines = [line for line in stderr.splitlines() if "interrupted" in line or "Trace" in line]

@@ -31,6 +31,8 @@ def _made_up_rows(study, episodes=2):
 
 #: Their plot is of the condition likelihoods over the episode: none without time series.
 PLOTS_OF_SERIES_ONLY = {"sequence", "decreasing_friction"}
+#: One controller over several scenarios: the table's lines are the scenarios (columns).
+LINES_ARE_COLUMNS = {"expert", "velocity_tracking"}
 
 
 @pytest.mark.filterwarnings("ignore:No artists with labels")
@@ -42,9 +44,11 @@ def test_a_report_has_a_line_per_row_and_writes_its_plot(name, tmp_path):
     lines = body.splitlines()
     assert lines[0].startswith("| ") and set(lines[1]) == {"|", "-"}
     assert lines[0].count("|") == lines[1].count("|")
-    labels = {row["row"] for row in rows} | {row["column"] for row in rows}
-    assert any(label in body for label in labels)
-    assert summary and "–" not in lines[2]  # every cell has episodes
+    # A line of the table and an entry of the summary for each row (or column) of tasks.
+    labels = {row["column" if name in LINES_ARE_COLUMNS else "row"] for row in rows}
+    assert [label for label in labels if f"| {label} |" not in body] == []
+    assert labels <= set(summary)
+    assert "–" not in lines[2]  # every cell has episodes
     assert bool(list(tmp_path.glob("*.png"))) != (name in PLOTS_OF_SERIES_ONLY)
 
 

@@ -9,6 +9,7 @@ from drake_metaloco.blocks.controllers import make_controller
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.scenario import load_scenario
 from drake_metaloco.studies.evaluate import evaluate
+from drake_metaloco.studies.registry import STUDIES
 from drake_metaloco.studies.sudden_events import PUSH_DIRECTIONS, single_push_text
 from drake_metaloco.studies.three_legs import late_leg_loss_time_s
 
@@ -44,8 +45,12 @@ def test_the_late_leg_loss_is_drawn_over_1_to_8_s():
 def test_a_sudden_events_study_runs_end_to_end(study, tmp_path, default_expert):
     out = tmp_path / study
     summary = evaluate(study, episodes=1, out=out, duration_s=0.2, workers=1, progress=False)
-    assert summary["episodes_run_this_run"] > 0
+    tasks = STUDIES[study].tasks(1, 0)
     with (out / "episodes.csv").open() as file:
         rows = list(csv.DictReader(file))
-    assert len(rows) == summary["episodes_run_this_run"]
-    assert (out / "report.md").is_file() and list(out.glob("*.png"))
+    # Every episode of the study ran once, and its report has a line for each of its rows.
+    assert sorted(row["key"] for row in rows) == sorted(task.key for task in tasks)
+    assert summary["episodes_run_this_run"] == len(tasks)
+    report = (out / "report.md").read_text()
+    assert all(f"| {task.row} |" in report for task in tasks)
+    assert list(out.glob("*.png"))
