@@ -16,7 +16,6 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.command import AddVelocityCommand, VelocityCommandSource
 from drake_metaloco.blocks.joint_pd import JointPdController
 from drake_metaloco.blocks.observation import ObservationSystem
@@ -25,7 +24,8 @@ from drake_metaloco.blocks.perturbations.amputation import AddAmputation
 from drake_metaloco.blocks.perturbations.friction import AddFrictionSchedule
 from drake_metaloco.blocks.perturbations.motor_fault import AddMotorFault
 from drake_metaloco.blocks.perturbations.push import AddPushes
-from drake_metaloco.blocks.plant import AddSpotMicro, joint_state_selector
+from drake_metaloco.blocks.plant import AddRobot, joint_state_selector
+from drake_metaloco.robots import RobotDescription, robot_description
 from drake_metaloco.scenario import Scenario
 
 REPLAY_FRAMES_PER_SECOND = 32.0
@@ -38,6 +38,7 @@ class ScenarioDiagram:
     diagram: Diagram
     plant: MultibodyPlant
     scene_graph: SceneGraph
+    robot: RobotDescription
     observation: ObservationSystem
     controller: System
     command: VelocityCommandSource
@@ -74,22 +75,28 @@ def MakeScenarioDiagram(
 ) -> ScenarioDiagram:
     """Builds the diagram of `scenario` around `controller` (`drake_metaloco.blocks.controllers`).
 
-    With `meshcat`, a MeshcatVisualizer (illustration role) is added so runs can be
-    recorded. The diagram is reusable: reset a context with
-    `SetTimeStateAndParametersFrom(diagram.CreateDefaultContext())`.
+    The robot is the scenario's (`scenario.robot`); a controller made for another robot
+    (its `robot` attribute) is refused. With `meshcat`, a MeshcatVisualizer
+    (illustration role) is added so runs can be recorded. The diagram is reusable: reset
+    a context with `SetTimeStateAndParametersFrom(diagram.CreateDefaultContext())`.
     """
+    robot = robot_description(scenario.robot)
+    _check_controller_robot(controller, robot)
     builder = DiagramBuilder()
-    plant, scene_graph, _ = AddSpotMicro(
+    plant, scene_graph, _ = AddRobot(
         builder,
+        robot=robot,
         plant_config=scenario.plant_config,
         ground_friction=scenario.friction.values[0],
     )
-    observation = builder.AddNamedSystem("observation", ObservationSystem(plant))
+    observation = builder.AddNamedSystem("observation", ObservationSystem(plant, robot))
     builder.Connect(plant.get_state_output_port(), observation.get_input_port())
 
-    kp, kd = robot.JointPdGains().per_joint()
-    joint_pd = builder.AddNamedSystem("joint_pd", JointPdController(kp, kd, robot.EFFORT_LIMIT))
-    selector = builder.AddNamedSystem("joint_state", MatrixGain(joint_state_selector(plant)))
+    kp, kd = robot.pd_gains()
+    joint_pd = builder.AddNamedSystem(
+        "joint_pd", JointPdController(kp, kd, robot.joint_effort_limits())
+    )
+    selector = builder.AddNamedSystem("joint_state", MatrixGain(joint_state_selector(plant, robot)))
     builder.Connect(plant.get_state_output_port(), selector.get_input_port())
     builder.Connect(selector.get_output_port(), joint_pd.GetInputPort("estimated_state"))
     builder.Connect(joint_pd.GetOutputPort("control"), plant.get_actuation_input_port())
@@ -107,10 +114,10 @@ def MakeScenarioDiagram(
 
     friction = AddFrictionSchedule(builder, plant, scene_graph, scenario.friction)
     if scenario.pushes:
-        AddPushes(builder, plant, scenario.pushes)
-    faults = [AddMotorFault(builder, plant, fault) for fault in scenario.motor_faults]
+        AddPushes(builder, plant, scenario.pushes, robot=robot)
+    faults = [AddMotorFault(builder, plant, fault, robot=robot) for fault in scenario.motor_faults]
     amputation_systems = [
-        AddAmputation(builder, plant, scene_graph, amputation, meshcat=meshcat)
+        AddAmputation(builder, plant, scene_graph, amputation, meshcat=meshcat, robot=robot)
         for amputation in scenario.amputations
     ]
     context_perturbations: list[ContextPerturbation] = [friction, *faults, *amputation_systems]
@@ -135,6 +142,7 @@ def MakeScenarioDiagram(
         diagram=diagram,
         plant=plant,
         scene_graph=scene_graph,
+        robot=robot,
         observation=observation,
         controller=controller,
         command=command,
@@ -178,6 +186,16 @@ def AddGroundLines(meshcat: Meshcat) -> None:
         Rgba(0.3, 0.35, 0.3, 1.0),
     )
     meshcat.SetProperty("/Axes", "visible", False)
+
+
+def _check_controller_robot(controller: System, robot: RobotDescription) -> None:
+    """ValueError where the controller was made for another robot than the scenario's."""
+    own = getattr(controller, "robot", None)
+    if isinstance(own, RobotDescription) and own.name != robot.name:
+        raise ValueError(
+            f"the controller is made for the {own.name}; the scenario's robot is the "
+            f"{robot.name} (make_controller(..., robot=robot_description({robot.name!r})))"
+        )
 
 
 def _ConnectAmputated(builder: DiagramBuilder, controller: System, amputations: list) -> None:

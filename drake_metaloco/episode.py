@@ -18,11 +18,13 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
-from drake_metaloco.blocks.observation import FORWARD_VELOCITY, PITCH, ROLL
+from drake_metaloco.blocks.observation import base_index
 from drake_metaloco.diagram import ScenarioDiagram
 from drake_metaloco.learning.planning.reward import FALL_TILT
+
+# Where roll, pitch and the forward velocity sit in any robot's observation.
+ROLL, PITCH, FORWARD_VELOCITY = (base_index(n) for n in ("roll", "pitch", "forward_velocity"))
 
 # Beyond this base speed the state is not a robot's any more but a numerical blow-up:
 # 100 times the commanded 0.5 m/s, and more than a fall from 100 m reaches.
@@ -38,8 +40,8 @@ class EpisodeLog:
     """
 
     times_s: np.ndarray  # (T + 1,)
-    observations: np.ndarray  # (T + 1, 34)
-    actions: np.ndarray  # (T, 12) desired joint positions
+    observations: np.ndarray  # (T + 1, 34) for a 12-joint robot
+    actions: np.ndarray  # (T, joints) desired joint positions
     commands: np.ndarray  # (T,) commanded forward velocity
     base_positions: np.ndarray  # (T + 1, 3) world frame
     fell_at_s: float | None
@@ -73,7 +75,7 @@ class EpisodeRunner:
         self.systems = systems
         self._simulator = Simulator(systems.diagram)
         self._default_context = systems.diagram.CreateDefaultContext()
-        base = systems.plant.GetBodyByName(robot.BASE_BODY_NAME)
+        base = systems.plant.GetBodyByName(systems.robot.base_body)
         self._base_position = slice(
             base.floating_positions_start() + 4, base.floating_positions_start() + 7
         )
@@ -116,7 +118,7 @@ class EpisodeRunner:
         return EpisodeLog(
             times_s=np.asarray(trace.times),
             observations=np.asarray(trace.observations),
-            actions=np.asarray(trace.actions).reshape(-1, robot.NUM_JOINTS),
+            actions=np.asarray(trace.actions).reshape(-1, self.systems.robot.num_joints),
             commands=np.asarray(trace.commands),
             base_positions=np.asarray(trace.positions),
             fell_at_s=trace.fell_at_s,

@@ -13,7 +13,6 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_load_file, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.command import VelocityCommandConfig
 from drake_metaloco.blocks.perturbations.amputation import AmputationConfig
 from drake_metaloco.blocks.perturbations.friction import FrictionConfig
@@ -21,6 +20,7 @@ from drake_metaloco.blocks.perturbations.motor_fault import MotorFaultConfig
 from drake_metaloco.blocks.perturbations.push import PushConfig
 from drake_metaloco.blocks.plant import default_plant_config
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
+from drake_metaloco.robots import DEFAULT_ROBOT, mirrored_name, robot_description, robot_names
 
 __all__ = [  # the block configs a scenario is made of, importable from here too
     "AmputationConfig",
@@ -42,12 +42,16 @@ class ScenarioError(ValueError):
 class Scenario:
     """Everything that defines an episode except the seed.
 
-    `controller` is the one `simulate` uses when none is given (empty: the package
-    default, `expert:default`), e.g. an expert trained for this scenario.
+    `robot` is the robot's name (`drake_metaloco.robots`; `simulate --robot` overrides
+    it). `controller` is the one `simulate` uses when none is given (empty: the robot's
+    default, the SpotMicro's `expert:default`), e.g. an expert trained for this scenario.
+    Joint and leg names (blocked motors, amputations) are the project's,
+    `<leg>_<joint type>`, the same for every robot.
     """
 
     description: str = ""
     controller: str = ""
+    robot: str = DEFAULT_ROBOT
     duration_s: float = 10.0
     plant_config: MultibodyPlantConfig = dataclasses.field(default_factory=default_plant_config)
     friction: FrictionConfig = dataclasses.field(default_factory=FrictionConfig)
@@ -167,16 +171,17 @@ def mirror_scenario(scenario: Scenario) -> Scenario:
     """The scenario mirrored across the robot's sagittal plane (y -> -y): lateral forces
     reversed, faults and amputations moved to the other side, a blocked hip-roll angle
     negated. Friction and the forward command are their own mirror images."""
+    robot = robot_description(scenario.robot)
     mirrored = copy.deepcopy(scenario)
     for push in mirrored.pushes:
         push.force_N = [push.force_N[0], -push.force_N[1], push.force_N[2]]
         push.random_yaw_deg = [-angle for angle in reversed(push.random_yaw_deg)]
     for fault in mirrored.motor_faults:
-        fault.joint = robot.mirrored_name(fault.joint)
-        if fault.angle_rad is not None and robot.joint_type(fault.joint) == "hip_roll":
+        fault.joint = mirrored_name(fault.joint)
+        if fault.angle_rad is not None and robot.mirror_negates(fault.joint):
             fault.angle_rad = -fault.angle_rad
     for amputation in mirrored.amputations:
-        amputation.leg = robot.mirrored_name(amputation.leg)
+        amputation.leg = mirrored_name(amputation.leg)
     if scenario.description:
         mirrored.description = f"Mirror image of: {scenario.description}"
     return mirrored
@@ -222,15 +227,21 @@ def check_duration(duration_s: float, name: str = "duration_s") -> float:
 
 def validate_scenario(scenario: Scenario) -> None:
     """Raises ScenarioError naming the first impossible value and its valid range."""
+    if scenario.robot not in robot_names():
+        raise ScenarioError(
+            f"unknown robot {scenario.robot!r}; valid robots: {', '.join(robot_names())}"
+        )
+    robot = robot_description(scenario.robot)
     check_duration(scenario.duration_s)
     if not scenario.plant_config.time_step > 0:
         raise ScenarioError("plant_config.time_step must be positive (the plant is discrete)")
     _check(scenario.plant_config.time_step, "plant_config.time_step", 0.0, MAX_TIME_STEP_S)
-    parts = [scenario.friction, *scenario.pushes, *scenario.motor_faults]
-    parts += [*scenario.amputations, scenario.command]
     try:
-        for part in parts:
+        for part in (scenario.friction, *scenario.pushes):
             part.validate()
+        for part in (*scenario.motor_faults, *scenario.amputations):
+            part.validate(robot)  # names and limits are the robot's
+        scenario.command.validate()
     except ConfigError as error:
         raise ScenarioError(str(error)) from None
 

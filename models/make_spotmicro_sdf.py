@@ -1,4 +1,5 @@
-"""Writes `spotmicro.sdf` from the numbers in `drake_metaloco.robot`.
+"""Writes `spotmicro.sdf` from the SpotMicro's numbers (`drake_metaloco.robots.spotmicro`,
+by their names in `drake_metaloco.robot`).
 
     python -m drake_metaloco.models.make_spotmicro_sdf
 

@@ -26,13 +26,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, State, System
 from pydrake.systems.sensors import CameraInfo
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S, JointTargetController
-from drake_metaloco.blocks.observation import (
-    FORWARD_VELOCITY,
-    OBSERVATION_SIZE,
-    REWARD_INDICES,
-)
+from drake_metaloco.blocks.observation import base_index, observation_names, reward_indices
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import (
     CAMERA_OFFSET_M,
@@ -42,6 +37,7 @@ from drake_metaloco.episode import (
     has_fallen,
 )
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
+from drake_metaloco.robots import RobotDescription, robot_description
 from drake_metaloco.scenario import (
     Scenario,
     ScenarioError,
@@ -56,7 +52,7 @@ RENDER_MODES = ("human", "meshcat", "rgb_array")
 FRAME_WIDTH, FRAME_HEIGHT, FIELD_OF_VIEW_RAD = 320, 240, np.pi / 3
 _RENDERER = "drake_metaloco_gym"
 # The base's translational velocity in the observation (forward, lateral, vertical).
-_BASE_VELOCITY = slice(FORWARD_VELOCITY, FORWARD_VELOCITY + 3)
+_BASE_VELOCITY = slice(base_index("forward_velocity"), base_index("vertical_velocity") + 1)
 
 
 def joint_targets(action: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -86,10 +82,12 @@ class ActionController(JointTargetController):
         - desired_joint_positions
     """
 
-    def __init__(self, lower: np.ndarray, upper: np.ndarray) -> None:
-        super().__init__()
+    def __init__(
+        self, lower: np.ndarray, upper: np.ndarray, *, robot: RobotDescription | None = None
+    ) -> None:
+        super().__init__(robot=robot)
         self.lower, self.upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-        self._action_port = self.DeclareVectorInputPort("action", robot.NUM_JOINTS)
+        self._action_port = self.DeclareVectorInputPort("action", self.robot.num_joints)
 
     def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
         return joint_targets(self._action_port.Eval(context), self.lower, self.upper)
@@ -120,9 +118,9 @@ def default_env_mpc_config() -> MpcConfig:
 class SpotMicroEnv(DrakeGymEnv):
     """The SpotMicro in a scenario, one 50 Hz control step per `step`.
 
-    - action: the 12 joint targets normalised to [-1, 1] over the action box
-      (`robot.action_limits` of `mpc_config`'s half range and centre);
-    - observation: the 34 values of `blocks.observation` (`OBSERVATION_NAMES`);
+    - action: the robot's joint targets (12) normalised to [-1, 1] over the action box
+      (the robot's `action_limits` of `mpc_config`'s half range and centre);
+    - observation: the values of `blocks.observation` (34: `observation_names(robot)`);
     - reward: `mpc_config`'s walking reward (the planner's, `make_reward`) of the state
       reached, at the command given when the action was taken;
     - terminated: a fall (`episode.has_fallen`); truncated: the scenario's duration, or
@@ -149,17 +147,18 @@ class SpotMicroEnv(DrakeGymEnv):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {RENDER_MODES}")
         self.scenario = resolve_scenario(scenario)
         self.mpc_config = mpc_config or default_env_mpc_config()
+        robot = robot_description(self.scenario.robot)
         lower, upper = robot.action_limits(
             self.mpc_config.action_half_range, self.mpc_config.nominal_joint_positions
         )
-        self.walking_reward = make_reward(self.mpc_config, REWARD_INDICES)
+        self.walking_reward = make_reward(self.mpc_config, reward_indices(robot))
         if render_mode in ("human", "meshcat") and meshcat is None:
             from drake_metaloco.programs.simulate import shared_meshcat
 
             meshcat = shared_meshcat()
         self.systems = MakeScenarioDiagram(
             self.scenario,
-            ActionController(lower, upper),
+            ActionController(lower, upper, robot=robot),
             meshcat=meshcat if render_mode in ("human", "meshcat") else None,
             name="spotmicro_gym",
         )
@@ -168,13 +167,14 @@ class SpotMicroEnv(DrakeGymEnv):
                 _RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams())
             )
         self.num_steps = int(round(self.scenario.duration_s / CONTROL_PERIOD_S))
+        observation_size = len(observation_names(robot))
         # DrakeGymEnv writes into `self.metadata`: an instance's copy, not the class's.
         self.metadata = dict(SpotMicroEnv.metadata)
         super().__init__(
             simulator=Simulator(self.systems.diagram),
             time_step=CONTROL_PERIOD_S,
-            action_space=spaces.Box(-1.0, 1.0, (robot.NUM_JOINTS,), dtype=np.float32),
-            observation_space=spaces.Box(-np.inf, np.inf, (OBSERVATION_SIZE,), np.float64),
+            action_space=spaces.Box(-1.0, 1.0, (robot.num_joints,), dtype=np.float32),
+            observation_space=spaces.Box(-np.inf, np.inf, (observation_size,), np.float64),
             reward=self._reward,
             action_port_id="action",
             observation_port_id="observation",
@@ -185,11 +185,11 @@ class SpotMicroEnv(DrakeGymEnv):
         self.episode_seed: int | None = None
         self._steps = 0
         self._command = 0.0
-        self._last_observation = np.zeros(OBSERVATION_SIZE)
+        self._last_observation = np.zeros(observation_size)
         self._camera: ColorRenderCamera | None = None
         self._recorded_times: list[float] = []
         self._recorded_positions: list[np.ndarray] = []
-        self._base = self.systems.plant.GetBodyByName(robot.BASE_BODY_NAME)
+        self._base = self.systems.plant.GetBodyByName(robot.base_body)
 
     # -- the Gymnasium interface ----------------------------------------------------------
 
@@ -246,7 +246,7 @@ class SpotMicroEnv(DrakeGymEnv):
         systems = self.systems
         self.episode_seed = seed if seed is not None else int(self.np_random.integers(2**31))
         systems.SetSeed(context, self.episode_seed)
-        self.action_port.FixValue(context, np.zeros(robot.NUM_JOINTS))
+        self.action_port.FixValue(context, np.zeros(self.systems.robot.num_joints))
         if systems.visualizer is not None:
             systems.visualizer.DeleteRecording()
             systems.visualizer.StartRecording(False)

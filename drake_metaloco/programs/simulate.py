@@ -1,6 +1,7 @@
-"""Simulates a SpotMicro scenario headless and saves a Meshcat HTML replay.
+"""Simulates a scenario headless and saves a Meshcat HTML replay.
 
     python -m drake_metaloco.simulate --scenario amputation
+    python -m drake_metaloco.simulate --scenario amputation --robot NAME
     python -m drake_metaloco.simulate --list
 
 The replay is a self-contained HTML page: open it in a browser, no server needed.
@@ -9,6 +10,7 @@ The replay is a self-contained HTML page: open it in a browser, no server needed
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import logging
 import sys
@@ -38,6 +40,12 @@ from drake_metaloco.programs.artifacts import (
     safe_file_name,
 )
 from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.robots import (
+    DEFAULT_ROBOT,
+    RobotDescriptionError,
+    robot_description,
+    robot_names,
+)
 from drake_metaloco.scenario import (
     Scenario,
     ScenarioError,
@@ -75,10 +83,14 @@ def default_replay_path(
     duration_s: float | None = None,
     scenario_text: str | None = None,
     scenario_file: Path | None = None,
+    robot: str = DEFAULT_ROBOT,
 ) -> Path:
-    """outputs/SCENARIO_CONTROLLER.html, with the seed, duration and a digest of any
-    override in the name, so that a run with other options never replaces another's."""
+    """outputs/SCENARIO_CONTROLLER.html (SCENARIO_ROBOT_CONTROLLER for another robot than
+    the SpotMicro), with the seed, duration and a digest of any override in the name, so
+    that a run with other options never replaces another's."""
     name = f"{scenario_name}_{controller}"
+    if robot != DEFAULT_ROBOT:
+        name = f"{scenario_name}_{robot}_{controller}"
     if seed:
         name += f"_seed{seed}"
     if duration_s is not None:
@@ -90,8 +102,19 @@ def default_replay_path(
 
 
 def scenario_controller(scenario: Scenario) -> str:
-    """The controller a scenario runs with by default: its own, else the package's."""
-    return scenario.controller or DEFAULT_CONTROLLER
+    """The controller a scenario runs with by default: its own, else its robot's default
+    (the SpotMicro's: the package's, `expert:default`)."""
+    return scenario.controller or robot_description(scenario.robot).default_controller
+
+
+def with_robot(scenario: Scenario, robot: str | None) -> Scenario:
+    """`scenario` on `robot` (None: its own). A scenario's controller was chosen for its
+    own robot: on another, the scenario runs with that robot's default controller."""
+    if robot is None or robot == scenario.robot:
+        return scenario
+    if robot not in robot_names():
+        raise ScenarioError(f"unknown robot {robot!r}; valid robots: {', '.join(robot_names())}")
+    return dataclasses.replace(scenario, robot=robot, controller="")
 
 
 def run(
@@ -115,7 +138,7 @@ def run(
     """
     if duration_s is not None:
         check_duration(duration_s, "--duration")
-    controller_system = make_controller(controller)
+    controller_system = make_controller(controller, robot=robot_description(scenario.robot))
     meshcat = shared_meshcat() if replay_path is not None else None
     if meshcat is not None:
         meshcat.Delete()
@@ -164,13 +187,15 @@ def _write_condition_series(path: Path, extras: dict) -> None:
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
-def _overrides(args: argparse.Namespace, scenario: Scenario) -> list[str]:
+def _overrides(args: argparse.Namespace, scenario: Scenario, own_robot: str) -> list[str]:
     """What the command line set over the named scenario, as the summary says it."""
     overrides = []
     if args.scenario_file is not None:
         overrides.append(f"scenario file {args.scenario_file}")
     if args.scenario_text:
         overrides.append(f"scenario text {args.scenario_text}")
+    if scenario.robot != own_robot:
+        overrides.append(f"robot {scenario.robot} (the scenario's: {own_robot})")
     if args.controller:
         name, _, options = args.controller.partition("?")
         own = scenario_controller(scenario)
@@ -218,9 +243,14 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario-file", type=Path, help="YAML file of named scenarios")
     parser.add_argument("--scenario-text", help="YAML that overrides the scenario's fields")
     parser.add_argument(
+        "--robot",
+        help=f"{', '.join(robot_names())} (default: the scenario's, {DEFAULT_ROBOT}); on "
+        "another robot than the scenario's, its default controller is the robot's",
+    )
+    parser.add_argument(
         "--controller",
-        help=f"{controller_choices()} (default: the scenario's controller, else "
-        f"{DEFAULT_CONTROLLER})",
+        help=f"{controller_choices()} (default: the scenario's controller, else the "
+        f"robot's: {DEFAULT_CONTROLLER} on the {DEFAULT_ROBOT})",
     )
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
     parser.add_argument(
@@ -259,6 +289,8 @@ def main(argv: list[str] | None = None) -> int:
         scenario = load_scenario(
             args.scenario, filename=args.scenario_file, text=args.scenario_text
         )
+        own_robot = scenario.robot
+        scenario = with_robot(scenario, args.robot)
         controller = args.controller or scenario_controller(scenario)
         replay = None
         if not args.no_replay:
@@ -269,6 +301,7 @@ def main(argv: list[str] | None = None) -> int:
                 duration_s=args.duration,
                 scenario_text=args.scenario_text,
                 scenario_file=args.scenario_file,
+                robot=scenario.robot,
             )
         # Checked before the work, so a long run never ends in an unwritable path.
         for flag, path in (("--output", replay), ("--metrics-json", args.metrics_json)):
@@ -285,10 +318,10 @@ def main(argv: list[str] | None = None) -> int:
             condition_series_path=_condition_series_path(args.metrics_json),
             progress=sys.stderr.isatty(),
         )
-        print(_summary(metrics, _overrides(args, scenario)))
+        print(_summary(metrics, _overrides(args, scenario, own_robot)))
         if args.metrics_json is not None:
             atomic_write_text(args.metrics_json, json_text(metrics))
-    except (ScenarioError, ControllerError, OutputError) as error:
+    except (ScenarioError, ControllerError, OutputError, RobotDescriptionError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -26,7 +26,6 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers import ControllerError, set_torch_threads
 from drake_metaloco.blocks.controllers.mpc import (
     EXPERT_CONFIG_FILE,
@@ -35,7 +34,7 @@ from drake_metaloco.blocks.controllers.mpc import (
     resolve_expert,
 )
 from drake_metaloco.blocks.controllers.simple import RandomController
-from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
+from drake_metaloco.blocks.observation import observation_names, reward_indices
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeLog, EpisodeRunner, episode_metrics
 from drake_metaloco.learning.dataset import TransitionDataset
@@ -70,6 +69,7 @@ from drake_metaloco.programs.train_recipe import (
     TrainingConfig,
     TrainingError,
 )
+from drake_metaloco.robots import RobotDescription, robot_description
 from drake_metaloco.scenario import ScenarioError, load_scenario
 
 CHECKPOINT_FILE = "checkpoint.pt"
@@ -96,9 +96,12 @@ LOG_COLUMNS = (
 )
 
 
-def episode_reward(log: EpisodeLog, reward_config: MpcConfig) -> float:
-    """The MPC's own reward summed over the episode's visited states."""
-    reward = make_reward(reward_config, REWARD_INDICES)
+def episode_reward(
+    log: EpisodeLog, reward_config: MpcConfig, robot: RobotDescription | None = None
+) -> float:
+    """The MPC's own reward summed over the episode's visited states (of `robot`,
+    default SpotMicro)."""
+    reward = make_reward(reward_config, reward_indices(robot))
     states = torch.as_tensor(log.observations[1:], dtype=torch.float32)
     commands = torch.as_tensor(log.commands, dtype=torch.float32)
     return float(reward(states, commands).sum()) if len(states) else 0.0
@@ -111,21 +114,24 @@ class Trainer:
         self.config = config
         self.out = out
         scenario = load_scenario(config.condition)
+        self.robot = robot = robot_description(scenario.robot)
+        state_dim, action_dim = len(observation_names(robot)), robot.num_joints
         random_controller = RandomController(
             action_half_range=config.mpc.action_half_range,
             nominal_joint_positions=config.mpc.nominal_joint_positions,
+            robot=robot,
         )
         self._random_runner = EpisodeRunner(MakeScenarioDiagram(scenario, random_controller))
         with torch.random.fork_rng():  # seeded initial weights, global RNG untouched
             torch.manual_seed(config.seed)
             self.model = ForwardModel(
-                ForwardModelConfig(state_dim=OBSERVATION_SIZE, action_dim=robot.NUM_JOINTS)
+                ForwardModelConfig(state_dim=state_dim, action_dim=action_dim)
             )
-        self._mpc = MpcController(self.model, config.mpc)
+        self._mpc = MpcController(self.model, config.mpc, robot=robot)
         self._mpc_runner = EpisodeRunner(MakeScenarioDiagram(scenario, self._mpc))
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate)
         self.dataset = TransitionDataset(
-            OBSERVATION_SIZE, robot.NUM_JOINTS, heldout_fraction=config.heldout_fraction
+            state_dim, action_dim, heldout_fraction=config.heldout_fraction
         )
         if config.init_from is not None:
             self._start_from_expert(config.init_from, with_data=config.init_data)
@@ -194,7 +200,7 @@ class Trainer:
             "distance_m": metrics["distance_m"],
             "fell": metrics["fell"],
             "fell_at_s": metrics["fell_at_s"],
-            "reward": episode_reward(log, self.config.mpc),
+            "reward": episode_reward(log, self.config.mpc, self.robot),
             "train_loss": losses["train_loss"],
             "heldout_loss": losses["heldout_loss"],
             "transitions": len(self.dataset),
@@ -298,6 +304,7 @@ class Trainer:
         )
         mpc_rows = [row for row in self.rows if row["controller"] == "mpc"]
         expert = {
+            "robot": self.robot.name,
             "mpc": self.config.mpc.to_dict(),
             "training": {
                 "command": f"python -m drake_metaloco.train --recipe {self.out / RECIPE_FILE} "

@@ -12,6 +12,7 @@ from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
 from drake_metaloco.learning.planning.options import DEFAULT_PLANNER
 from drake_metaloco.learning.planning.reward import WalkingReward
 from drake_metaloco.programs.recipes import RecipeError, build, check_fields, check_range
+from drake_metaloco.robots import robot_description
 from drake_metaloco.scenario import MAX_SEED, ScenarioError, check_duration, load_scenario
 
 
@@ -168,4 +169,5 @@ def _three_leg_stance(scenario) -> list[float]:
     legs = [a.leg for a in scenario.amputations]
     if len(legs) != 1:
         raise TrainingError("three_leg_stance needs a condition with one leg amputated")
-    return [float(v) for v in optimize_three_leg_stance(legs[0]).joint_positions]
+    robot = robot_description(scenario.robot)
+    return [float(v) for v in optimize_three_leg_stance(legs[0], robot=robot).joint_positions]

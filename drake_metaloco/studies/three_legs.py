@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from drake_metaloco.robots import robot_description
 from drake_metaloco.studies.paper import PAPER_ANY_LEG, PAPER_LEG_LOSS, PAPER_THREE_LEGS
 from drake_metaloco.studies.plots import (
     bar_plot,
@@ -55,7 +56,9 @@ AMPUTATION_ROWS = (
     ("stance + fine-tuned from default (amputation expert)", AMPUTATION_EXPERT),
     ("meta-trained, three legs", META_THREE_LEGS),
 )
-LEGS = ("front_right", "front_left", "rear_left", "rear_right")
+#: The SpotMicro's legs from the paper's missing one, the front right, round the body
+#: counter-clockwise seen from above: the columns of the any-leg tables.
+LEGS = robot_description().legs_counterclockwise_from("front_right")
 ANY_LEG_ROWS = (
     ("stand", "stand"),
     ("default expert", DEFAULT_EXPERT),

@@ -11,6 +11,7 @@ from pydrake.systems.framework import System
 from drake_metaloco.learning.planning.mpc_config import with_planner_overrides
 from drake_metaloco.learning.planning.options import PLANNER_OPTION_NAMES
 from drake_metaloco.learning.settings import RecipeError, split_options, typed_option
+from drake_metaloco.robots import RobotDescription, robot_description
 
 SIMPLE_CONTROLLERS = ("stand", "random", "random_unconstrained")
 LEARNED_PREFIXES = ("expert:", "meta:")
@@ -48,24 +49,28 @@ def controller_choices() -> str:
     )
 
 
-def make_controller(spec: str, *, device: str = "cpu") -> System:
-    """Builds the controller `spec` names, e.g. "stand", "random" or "expert:default"."""
+def make_controller(
+    spec: str, *, device: str = "cpu", robot: RobotDescription | None = None
+) -> System:
+    """Builds the controller `spec` names, e.g. "stand", "random" or "expert:default",
+    for `robot` (default: SpotMicro); a learned one must have been trained on it."""
     from drake_metaloco.blocks.controllers.simple import RandomController, StandController
 
+    robot = robot if robot is not None else robot_description()
     if spec == "stand":
-        return StandController()
+        return StandController(robot=robot)
     if spec == "random":
-        return RandomController(constrained=True)
+        return RandomController(constrained=True, robot=robot)
     if spec == "random_unconstrained":
-        return RandomController(constrained=False)
+        return RandomController(constrained=False, robot=robot)
     if spec.startswith("expert:"):
-        return _make_expert(spec.removeprefix("expert:"), device=device)
+        return _make_expert(spec.removeprefix("expert:"), device=device, robot=robot)
     if spec.startswith("meta:"):
-        return _make_meta(spec.removeprefix("meta:"), device=device)
+        return _make_meta(spec.removeprefix("meta:"), device=device, robot=robot)
     raise ControllerError(f"unknown controller {spec!r}; valid controllers: {controller_choices()}")
 
 
-def _make_expert(spec: str, *, device: str) -> System:
+def _make_expert(spec: str, *, device: str, robot: RobotDescription) -> System:
     """`NAME|PATH`, optionally `?option=value&...` over its planner: `planner` and the
     planner's options, e.g. `expert:default?planner=icem&population=200&horizon=20`."""
     from drake_metaloco.blocks.controllers.mpc import (
@@ -85,16 +90,16 @@ def _make_expert(spec: str, *, device: str) -> System:
         )
 
     def build(directory):
-        model, config = load_expert(directory, device=device)
+        model, config = load_expert(directory, device=device, robot=robot)
         config = with_planner_overrides(config, planner_overrides)
-        return MpcController(model, config, device=device)
+        return MpcController(model, config, device=device, robot=robot)
 
     return _load_learned(
         name_or_path, "expert", EXPERT_MODEL_FILE, resolve_expert, shipped_experts, build
     )
 
 
-def _make_meta(spec: str, *, device: str) -> System:
+def _make_meta(spec: str, *, device: str, robot: RobotDescription) -> System:
     """`NAME|PATH`, optionally `?option=value&...` over the adapter's settings or the
     planner's (as for an expert; a name both have is the adapter's), e.g.
     `meta:four_conditions?inner_steps=0&choose_condition=false` (adaptation off)."""
@@ -137,6 +142,7 @@ def _make_meta(spec: str, *, device: str) -> System:
             device=device,
             adaptation_overrides=overrides,
             planner_overrides=planner_overrides,
+            robot=robot,
         ),
     )
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
-from drake_metaloco import robot
-from drake_metaloco.blocks.observation import OBSERVATION_SIZE
+from drake_metaloco.blocks.observation import observation_names
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, HISTORY_LENGTH
+from drake_metaloco.robots import RobotDescription, robot_description
 
 
 class JointTargetController(LeafSystem):
@@ -27,22 +27,36 @@ class JointTargetController(LeafSystem):
         - commanded_forward_velocity
         output_ports:
         - desired_joint_positions
+
+    Args:
+        period: the control period (s).
+        robot: the robot it controls (default: SpotMicro); its joints are the actions.
     """
 
-    def __init__(self, period: float = CONTROL_PERIOD_S) -> None:
+    def __init__(
+        self, period: float = CONTROL_PERIOD_S, *, robot: RobotDescription | None = None
+    ) -> None:
         super().__init__()
-        self._observation_port = self.DeclareVectorInputPort("observation", OBSERVATION_SIZE)
+        self._robot = robot if robot is not None else robot_description()
+        self._observation_port = self.DeclareVectorInputPort(
+            "observation", len(observation_names(self._robot))
+        )
         self._command_port = self.DeclareVectorInputPort("commanded_forward_velocity", 1)
-        nominal = robot.nominal_joint_positions()
+        nominal = self._robot.nominal_joint_positions()
         self._history_index = self.DeclareDiscreteState(np.tile(nominal, HISTORY_LENGTH))
         self._seed_index = self.DeclareNumericParameter(BasicVector([0.0]))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._UpdateAction)
         self.DeclareVectorOutputPort(
             "desired_joint_positions",
-            robot.NUM_JOINTS,
+            self._robot.num_joints,
             self.CalcDesiredJointPositions,
             prerequisites_of_calc={self.xd_ticket()},
         )
+
+    @property
+    def robot(self) -> RobotDescription:
+        """The robot whose joints it commands."""
+        return self._robot
 
     def SetSeed(self, context: Context, seed: int) -> None:
         context.get_mutable_numeric_parameter(self._seed_index).SetAtIndex(0, float(seed))
@@ -51,9 +65,9 @@ class JointTargetController(LeafSystem):
         return int(context.get_numeric_parameter(self._seed_index).GetAtIndex(0))
 
     def action_history(self, context: Context) -> np.ndarray:
-        """The last HISTORY_LENGTH actions, shape (HISTORY_LENGTH, 12), oldest first."""
+        """The last HISTORY_LENGTH actions, shape (HISTORY_LENGTH, joints), oldest first."""
         history = context.get_discrete_state(self._history_index).get_value()
-        return np.asarray(history).reshape(HISTORY_LENGTH, robot.NUM_JOINTS)
+        return np.asarray(history).reshape(HISTORY_LENGTH, self._robot.num_joints)
 
     def step_index(self, context: Context) -> int:
         return int(round(context.get_time() / CONTROL_PERIOD_S))

@@ -28,15 +28,15 @@ from pydrake.systems.framework import (
     State,
 )
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S
 from drake_metaloco.blocks.controllers.mpc import MpcController
 from drake_metaloco.blocks.controllers.registry import (
+    model_robot,
     read_model_settings,
     resolve_learned,
     shipped_learned,
 )
-from drake_metaloco.blocks.observation import OBSERVATION_SIZE
+from drake_metaloco.blocks.observation import OBSERVATION_SIZE, observation_names
 from drake_metaloco.learning.meta.adaptation import AdaptationConfig, AdaptationResult, MetaAdapter
 from drake_metaloco.learning.models.meta_model import MetaModel
 from drake_metaloco.learning.planning.mpc_config import (
@@ -45,6 +45,7 @@ from drake_metaloco.learning.planning.mpc_config import (
     with_planner_overrides,
 )
 from drake_metaloco.learning.settings import build
+from drake_metaloco.robots import RobotDescription, robot_description
 
 META_MODEL_FILE = "meta_model.pt"
 META_CONFIG_FILE = "meta.json"
@@ -56,10 +57,21 @@ class TransitionWindow:
 
     previous_observation: np.ndarray | None = None
     states: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, OBSERVATION_SIZE)))
-    actions: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, robot.NUM_JOINTS)))
+    actions: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros((0, robot_description().num_joints))
+    )
     next_states: np.ndarray = dataclasses.field(
         default_factory=lambda: np.zeros((0, OBSERVATION_SIZE))
     )
+
+    @classmethod
+    def empty(cls, state_size: int, action_size: int) -> TransitionWindow:
+        """The window before the first step, for states and actions of these sizes."""
+        return cls(
+            states=np.zeros((0, state_size)),
+            actions=np.zeros((0, action_size)),
+            next_states=np.zeros((0, state_size)),
+        )
 
     def appended(
         self, observation: np.ndarray, action: np.ndarray, window: int
@@ -93,18 +105,27 @@ class MetaAdapterSystem(LeafSystem):
     Args:
         meta_model: θ*, the condition latents and their names.
         config: window K, inner steps, learning rate, what is adapted.
+        robot: the robot whose observations and actions it reads (default: SpotMicro).
     """
 
-    def __init__(self, meta_model: MetaModel, config: AdaptationConfig | None = None) -> None:
+    def __init__(
+        self,
+        meta_model: MetaModel,
+        config: AdaptationConfig | None = None,
+        *,
+        robot: RobotDescription | None = None,
+    ) -> None:
         super().__init__()
+        robot = robot if robot is not None else robot_description()
         self._adapter = MetaAdapter(meta_model, config)
         self._config = self._adapter.config
         self._condition_names = tuple(meta_model.condition_names)
-        self._observation_port = self.DeclareVectorInputPort("observation", OBSERVATION_SIZE)
-        self._action_port = self.DeclareVectorInputPort("desired_joint_positions", robot.NUM_JOINTS)
-        empty = np.zeros((0, OBSERVATION_SIZE))
-        initial = self._adapter.adapt(empty, np.zeros((0, robot.NUM_JOINTS)), empty)
-        self._window_index = self.DeclareAbstractState(AbstractValue.Make(TransitionWindow()))
+        state_size, action_size = len(observation_names(robot)), robot.num_joints
+        self._observation_port = self.DeclareVectorInputPort("observation", state_size)
+        self._action_port = self.DeclareVectorInputPort("desired_joint_positions", action_size)
+        window = TransitionWindow.empty(state_size, action_size)
+        initial = self._adapter.adapt(window.states, window.actions, window.next_states)
+        self._window_index = self.DeclareAbstractState(AbstractValue.Make(window))
         self._result_index = self.DeclareAbstractState(AbstractValue.Make(initial))
         self._log_index = self.DeclareAbstractState(AbstractValue.Make(()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(CONTROL_PERIOD_S, 0.0, self._Adapt)
@@ -202,11 +223,12 @@ class MetaController(Diagram):
         *,
         condition_centers: list[tuple[float, ...] | None] | None = None,
         device: str = "cpu",
+        robot: RobotDescription | None = None,
     ) -> None:
         super().__init__()
         builder = DiagramBuilder()
         self.adapter = builder.AddNamedSystem(
-            "meta_adapter", MetaAdapterSystem(meta_model, adaptation_config)
+            "meta_adapter", MetaAdapterSystem(meta_model, adaptation_config, robot=robot)
         )
         self.mpc = builder.AddNamedSystem(
             "mpc",
@@ -216,6 +238,7 @@ class MetaController(Diagram):
                 device=device,
                 adaptive=True,
                 condition_centers=condition_centers,
+                robot=robot,
             ),
         )
         builder.Connect(
@@ -239,6 +262,11 @@ class MetaController(Diagram):
         builder.BuildInto(self)
         self.set_name("meta_controller")
 
+    @property
+    def robot(self) -> RobotDescription:
+        """The robot it controls."""
+        return self.mpc.robot
+
     def Diagnostics(self, context: Context) -> dict[str, Any]:
         mpc_context = self.GetSubsystemContext(self.mpc, context)
         adapter_context = self.GetSubsystemContext(self.adapter, context)
@@ -260,16 +288,22 @@ def load_meta_controller(
     device: str = "cpu",
     adaptation_overrides: dict | None = None,
     planner_overrides: dict | None = None,
+    robot: RobotDescription | None = None,
 ) -> MetaController:
-    """The meta controller a directory holds; `adaptation_overrides` (AdaptationConfig
+    """The meta controller a directory holds, for `robot` (default: SpotMicro; a
+    ValueError if the model is another robot's); `adaptation_overrides` (AdaptationConfig
     fields) replace the shipped adapter settings, e.g. {"inner_steps": 0};
     `planner_overrides` the planner and its options, e.g. {"horizon": 20}."""
+    robot = robot if robot is not None else robot_description()
     meta_model = MetaModel.load(directory / META_MODEL_FILE, device=device)
     config_path = directory / META_CONFIG_FILE
     values = read_model_settings(config_path, ("mpc", "adaptation"))
+    model_robot(values, config_path, robot)
     centers = None
     try:
-        mpc_config = MpcConfig.from_dict(values["mpc"])
+        mpc_config = MpcConfig.from_dict(
+            values["mpc"], num_joints=robot.num_joints, joints_per_leg=robot.joints_per_leg
+        )
         adaptation = build(AdaptationConfig, values["adaptation"], "adaptation")
         by_condition = values.get("condition_nominal_joint_positions")
         if by_condition is not None:
@@ -278,7 +312,9 @@ def load_meta_controller(
                     f"condition_nominal_joint_positions must be a mapping, got {by_condition!r}"
                 )
             centers = [
-                joint_angles_or_none(by_condition[name], f"the box centre of {name!r}")
+                joint_angles_or_none(
+                    by_condition[name], f"the box centre of {name!r}", robot.num_joints
+                )
                 for name in meta_model.condition_names
             ]
     except KeyError as error:
@@ -294,5 +330,5 @@ def load_meta_controller(
         except (ValueError, TypeError) as error:
             raise ValueError(f"adapter options {adaptation_overrides}: {error}") from None
     return MetaController(
-        meta_model, mpc_config, adaptation, condition_centers=centers, device=device
+        meta_model, mpc_config, adaptation, condition_centers=centers, device=device, robot=robot
     )

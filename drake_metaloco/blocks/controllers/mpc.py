@@ -11,18 +11,19 @@ import torch
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, State
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import JointTargetController
 from drake_metaloco.blocks.controllers.registry import (
+    model_robot,
     read_model_settings,
     resolve_learned,
     shipped_learned,
 )
-from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
+from drake_metaloco.blocks.observation import observation_names, reward_indices
 from drake_metaloco.learning.meta.adaptation import load_parameters_into
 from drake_metaloco.learning.models.forward_model import ForwardModel
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.planning.planners import Planner
+from drake_metaloco.robots import RobotDescription, robot_description
 
 EXPERT_MODEL_FILE = "model.pt"
 EXPERT_CONFIG_FILE = "expert.json"
@@ -61,6 +62,7 @@ class MpcController(JointTargetController):
         condition_centers: for an adaptive MPC, the action-box centre of each meta-training
             condition (None: the config's); it plans in the box of the condition the
             adapter chose, e.g. a three-legged stance once it finds a leg missing.
+        robot: the robot it controls (default: SpotMicro).
     """
 
     def __init__(
@@ -71,9 +73,12 @@ class MpcController(JointTargetController):
         device: str | torch.device = "cpu",
         adaptive: bool = False,
         condition_centers: list[tuple[float, ...] | None] | None = None,
+        robot: RobotDescription | None = None,
     ) -> None:
-        super().__init__()
-        _check_mode(model, config, adaptive=adaptive, condition_centers=condition_centers)
+        super().__init__(robot=robot)
+        _check_mode(
+            model, config, self.robot, adaptive=adaptive, condition_centers=condition_centers
+        )
         self._device = torch.device(device)
         self._config = config
         self._adaptive = adaptive
@@ -121,8 +126,8 @@ class MpcController(JointTargetController):
         return make_mpc_planner(
             self._model,
             self._config,
-            *robot.action_limits(self._config.action_half_range, center),
-            indices=REWARD_INDICES,
+            *self.robot.action_limits(self._config.action_half_range, center),
+            indices=reward_indices(self.robot),
             device=self._device,
         )
 
@@ -193,18 +198,20 @@ class MpcController(JointTargetController):
 def _check_mode(
     model: ForwardModel,
     config: MpcConfig,
+    robot: RobotDescription,
     *,
     adaptive: bool,
     condition_centers: list[tuple[float, ...] | None] | None,
 ) -> None:
-    """Raises ValueError unless the model fits the SpotMicro and the mode (expert,
-    expert told of a loss, adaptive) is one the arguments describe."""
+    """Raises ValueError unless the model and the configuration fit the robot and the
+    mode (expert, expert told of a loss, adaptive) is one the arguments describe."""
     sizes = (model.config.state_dim, model.config.action_dim)
-    if sizes != (OBSERVATION_SIZE, robot.NUM_JOINTS):
+    needed = (len(observation_names(robot)), robot.num_joints)
+    if sizes != needed:
         raise ValueError(
             f"the model maps {model.config.state_dim} states and "
-            f"{model.config.action_dim} actions; the SpotMicro needs "
-            f"{OBSERVATION_SIZE} and {robot.NUM_JOINTS}"
+            f"{model.config.action_dim} actions; the {robot.name} needs {needed[0]} and "
+            f"{needed[1]}"
         )
     if not adaptive and model.config.latent_dim:
         raise ValueError("a model with a condition latent needs adaptive=True")
@@ -233,14 +240,20 @@ def shipped_experts() -> list[str]:
     return shipped_learned("experts", EXPERT_MODEL_FILE)
 
 
-def load_expert(directory: Path, *, device: str = "cpu") -> tuple[ForwardModel, MpcConfig]:
+def load_expert(
+    directory: Path, *, device: str = "cpu", robot: RobotDescription | None = None
+) -> tuple[ForwardModel, MpcConfig]:
     """The forward model and MPC configuration an expert directory holds; a ValueError
-    naming the file and the field where either is missing or wrong."""
+    naming the file and the field where either is missing or wrong, or where the expert
+    is another robot's than `robot` (None: any)."""
     model = ForwardModel.load(directory / EXPERT_MODEL_FILE, device=device)
     config_path = directory / EXPERT_CONFIG_FILE
     values = read_model_settings(config_path, ("mpc",))
+    robot = robot_description(model_robot(values, config_path, robot))
     try:
-        config = MpcConfig.from_dict(values["mpc"])
+        config = MpcConfig.from_dict(
+            values["mpc"], num_joints=robot.num_joints, joints_per_leg=robot.joints_per_leg
+        )
     except (ValueError, TypeError) as error:
         raise ValueError(f"{config_path}: {error}") from None
     return model, config

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from drake_metaloco import robot
+from drake_metaloco.robots import DEFAULT_ROBOT, RobotDescription
 
 
 def learned_root(kind: str) -> Path:
@@ -29,6 +30,21 @@ def resolve_learned(spec: str, kind: str, marker_file: str) -> Path:
 
 def shipped_learned(kind: str, marker_file: str) -> list[str]:
     return sorted(p.name for p in learned_root(kind).glob("*") if (p / marker_file).is_file())
+
+
+def model_robot(
+    values: dict[str, Any], path: Path, expected: RobotDescription | None = None
+) -> str:
+    """The robot a model folder's settings are for (their `robot` field; without one, the
+    SpotMicro, which every model was trained on before there was a second robot); a
+    ValueError where it is not `expected`."""
+    name = values.get("robot", DEFAULT_ROBOT)
+    if expected is not None and name != expected.name:
+        raise ValueError(
+            f"{path} is a model of the {name} robot; this scenario's robot is the "
+            f"{expected.name} (its default controller: {expected.default_controller})"
+        )
+    return name
 
 
 def read_model_settings(path: Path, required: tuple[str, ...]) -> dict[str, Any]:

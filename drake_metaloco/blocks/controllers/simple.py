@@ -8,19 +8,24 @@ import numpy as np
 import torch
 from pydrake.systems.framework import Context, State
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.base import CONTROL_PERIOD_S, JointTargetController
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_action_sampler
+from drake_metaloco.robots import RobotDescription
 
 
 class StandController(JointTargetController):
     """Holds the nominal standing pose, or `nominal_joint_positions` (e.g. a three-legged
     stance) when given."""
 
-    def __init__(self, *, nominal_joint_positions: Sequence[float] | None = None) -> None:
-        super().__init__()
+    def __init__(
+        self,
+        *,
+        nominal_joint_positions: Sequence[float] | None = None,
+        robot: RobotDescription | None = None,
+    ) -> None:
+        super().__init__(robot=robot)
         self._pose = (
-            robot.nominal_joint_positions()
+            self.robot.nominal_joint_positions()
             if nominal_joint_positions is None
             else np.asarray(nominal_joint_positions, dtype=float)
         )
@@ -40,13 +45,14 @@ class RandomController(JointTargetController):
         self,
         *,
         constrained: bool = True,
-        action_half_range: tuple[float, float, float] | None = None,
+        action_half_range: tuple[float, ...] | None = None,
         nominal_joint_positions: Sequence[float] | None = None,
+        robot: RobotDescription | None = None,
     ) -> None:
-        super().__init__()
+        super().__init__(robot=robot)
         config = MpcConfig(constrained=constrained, control_period_s=CONTROL_PERIOD_S)
         self._sampler = make_action_sampler(
-            *robot.action_limits(action_half_range, nominal_joint_positions), config
+            *self.robot.action_limits(action_half_range, nominal_joint_positions), config
         )
         self._generator = torch.Generator()  # scratch: reseeded from the context every step
 

@@ -10,9 +10,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
+from drake_metaloco.robots import RobotDescription, robot_description
 
 # Mass left on the amputated lower leg: small enough not to matter, large enough
 # to keep the mass matrix well conditioned.
@@ -32,10 +32,12 @@ class AmputationConfig:
     start_s: float = 0.0
     random_start_s: list[float] = dataclasses.field(default_factory=list)
 
-    def validate(self) -> None:
-        """Raises ConfigError naming the first impossible value and its valid range."""
-        if self.leg not in robot.LEG_NAMES:
-            raise ConfigError(f"unknown leg {self.leg!r}; valid legs: {', '.join(robot.LEG_NAMES)}")
+    def validate(self, robot: RobotDescription | None = None) -> None:
+        """Raises ConfigError naming the first impossible value and its valid range, for
+        `robot`'s legs (default: SpotMicro's)."""
+        robot = robot if robot is not None else robot_description()
+        if self.leg not in robot.leg_names:
+            raise ConfigError(f"unknown leg {self.leg!r}; valid legs: {', '.join(robot.leg_names)}")
         check_number(self.start_s, "amputation start_s", 0.0, MAX_TIME_S)
         if self.random_start_s:
             if len(self.random_start_s) != 2:
@@ -58,9 +60,11 @@ def random_loss_step(random_start_s: Sequence[float], seed: int) -> int:
 class Amputation(LeafSystem):
     """Removes a leg's lower part (calf and foot) from `start_s` on.
 
-    The knee is locked, the lower leg keeps a negligible mass and loses its proximity
-    role, so it no longer touches anything; the joints stay in the state and the
-    controllers keep commanding all 12 (as a real robot's would). In a Meshcat
+    The lower part is the leg's `lower_leg_bodies` in the robot's description (the
+    SpotMicro's lower leg, which carries its foot; a calf and a foot's body of its own).
+    The leg's last joint (the knee) is locked, the lower part keeps a negligible mass and
+    loses its proximity role, so it no longer touches anything; the joints stay in the
+    state and the controllers keep commanding all of them (as a real robot's would). In a Meshcat
     recording the part disappears at `start_s`. The `amputated` output (1 from the loss
     on) is what an expert told of the loss reads (`MpcConfig.stance_after_loss`). With
     `random_start_s = (low, high)` the loss time is a parameter of the context drawn by
@@ -74,13 +78,14 @@ class Amputation(LeafSystem):
         - amputated
 
     Args:
-        plant: the SpotMicro plant.
+        plant: the robot's plant.
         scene_graph: its SceneGraph.
-        leg: one of `robot.LEG_NAMES`.
+        leg: one of the robot's `leg_names`.
         start_s: when the part is gone (0 for a robot that starts on three legs).
         random_start_s: if given, (low, high): the loss time is drawn by seed instead.
         meshcat: where the replay is recorded, if any.
         meshcat_prefix: the MeshcatVisualizer's prefix for illustration geometry.
+        robot: the robot's description (default: SpotMicro).
     """
 
     def __init__(
@@ -93,22 +98,32 @@ class Amputation(LeafSystem):
         random_start_s: Sequence[float] | None = None,
         meshcat: Meshcat | None = None,
         meshcat_prefix: str = "visualizer",
+        robot: RobotDescription | None = None,
     ) -> None:
         super().__init__()
-        AmputationConfig(leg, start_s, list(random_start_s or [])).validate()
-        body_name = robot.lower_leg_body_name(leg)
+        robot = robot if robot is not None else robot_description()
+        AmputationConfig(leg, start_s, list(random_start_s or [])).validate(robot)
+        description = robot.leg(leg)
         self._plant = plant
         self._scene_graph = scene_graph
         self._leg = leg
         self._random_start_s = None if random_start_s is None else tuple(random_start_s)
         self._start_s_index = self.DeclareNumericParameter(BasicVector([start_s]))
-        self._lower_leg = plant.GetBodyByName(body_name)
-        self._knee = plant.GetJointByName(f"{leg}_knee")
+        self._lower_leg_bodies = tuple(plant.GetBodyByName(b) for b in description.lower_leg_bodies)
+        self._knee = plant.GetJointByName(description.model_joints[-1])
         inspector = scene_graph.model_inspector()
-        frame_id = plant.GetBodyFrameIdOrThrow(self._lower_leg.index())
-        self._proximity_ids = tuple(inspector.GetGeometries(frame_id, Role.kProximity))
+        self._proximity_ids = tuple(
+            geometry_id
+            for body in self._lower_leg_bodies
+            for geometry_id in inspector.GetGeometries(
+                plant.GetBodyFrameIdOrThrow(body.index()), Role.kProximity
+            )
+        )
         self._meshcat = meshcat
-        self._meshcat_path = f"{meshcat_prefix}/{robot.MODEL_INSTANCE_NAME}/{body_name}"
+        self._meshcat_paths = tuple(
+            f"{meshcat_prefix}/{plant.GetModelInstanceName(body.model_instance())}/{body.name()}"
+            for body in self._lower_leg_bodies
+        )
         self.DeclareVectorOutputPort("amputated", 1, self.CalcAmputated)
 
     @property
@@ -151,18 +166,21 @@ class Amputation(LeafSystem):
             self._scene_graph.RemoveRole(
                 scene_graph_context, self._plant.get_source_id(), geometry_id, Role.kProximity
             )
-        self._lower_leg.SetSpatialInertiaInBodyFrame(
-            plant_context, SpatialInertia.SolidSphereWithMass(_REMAINING_MASS_KG, 0.005)
-        )
+        for body in self._lower_leg_bodies:
+            body.SetSpatialInertiaInBodyFrame(
+                plant_context, SpatialInertia.SolidSphereWithMass(_REMAINING_MASS_KG, 0.005)
+            )
         self._knee.set_angular_rate(plant_context, 0.0)
         self._knee.Lock(plant_context)
         if self._meshcat is not None:
-            self._meshcat.SetProperty(self._meshcat_path, "visible", False, time_in_recording=time)
+            for path in self._meshcat_paths:
+                self._meshcat.SetProperty(path, "visible", False, time_in_recording=time)
 
     def ShowInMeshcat(self) -> None:
         """Makes the part visible again (at the start of a new recording)."""
         if self._meshcat is not None:
-            self._meshcat.SetProperty(self._meshcat_path, "visible", True, time_in_recording=0.0)
+            for path in self._meshcat_paths:
+                self._meshcat.SetProperty(path, "visible", True, time_in_recording=0.0)
 
 
 def AddAmputation(
@@ -172,6 +190,7 @@ def AddAmputation(
     config: AmputationConfig,
     *,
     meshcat: Meshcat | None = None,
+    robot: RobotDescription | None = None,
 ) -> Amputation:
     """Adds the amputation of `config` as the system "amputation_<leg>"."""
     return builder.AddNamedSystem(
@@ -183,5 +202,6 @@ def AddAmputation(
             config.start_s,
             random_start_s=config.random_start_s or None,
             meshcat=meshcat,
+            robot=robot,
         ),
     )

@@ -8,27 +8,33 @@ from typing import Optional
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
+from drake_metaloco.robots import RobotDescription, robot_description
 
 
 @dataclasses.dataclass
 class MotorFaultConfig:
-    """A joint blocked at `angle_rad` (None: where it is) during [start_s, end_s)."""
+    """A joint blocked at `angle_rad` (None: where it is) during [start_s, end_s).
+
+    `joint` is the project's name of the joint, `<leg>_<joint type>`, for every robot.
+    """
 
     joint: str = "front_right_hip_pitch"
     angle_rad: Optional[float] = None  # noqa: UP045 (yaml_load_typed)
     start_s: float = 0.0
     end_s: float = math.inf
 
-    def validate(self) -> None:
-        """Raises ConfigError naming the first impossible value and its valid range."""
-        if self.joint not in robot.JOINT_NAMES:
+    def validate(self, robot: RobotDescription | None = None) -> None:
+        """Raises ConfigError naming the first impossible value and its valid range, for
+        `robot`'s joints (default: SpotMicro's)."""
+        robot = robot if robot is not None else robot_description()
+        if self.joint not in robot.joint_names:
             raise ConfigError(
-                f"unknown joint {self.joint!r}; valid joints: {', '.join(robot.JOINT_NAMES)}"
+                f"unknown joint {self.joint!r}; valid joints: {', '.join(robot.joint_names)}"
             )
-        kind = robot.joint_type(self.joint)
-        lower, upper = robot.POSITION_LOWER_LIMITS[kind], robot.POSITION_UPPER_LIMITS[kind]
+        index = robot.joint_index(self.joint)
+        lower = robot.joint_position_lower_limits()[index]
+        upper = robot.joint_position_upper_limits()[index]
         if self.angle_rad is not None:
             check_number(self.angle_rad, f"blocked angle of {self.joint}", lower, upper)
         check_number(self.start_s, f"motor fault of {self.joint}: start_s", 0.0, MAX_TIME_S)
@@ -48,11 +54,12 @@ class MotorFault(LeafSystem):
         name: MotorFault
 
     Args:
-        plant: the SpotMicro plant.
-        joint_name: one of `robot.JOINT_NAMES`.
+        plant: the robot's plant.
+        joint_name: one of the robot's `joint_names`.
         angle_rad: the blocked angle, inside the joint's limits, or None.
         start_s: when the motor is blocked.
         end_s: when it is free again.
+        robot: the robot's description (default: SpotMicro).
     """
 
     def __init__(
@@ -62,11 +69,14 @@ class MotorFault(LeafSystem):
         angle_rad: float | None,
         start_s: float = 0.0,
         end_s: float = math.inf,
+        *,
+        robot: RobotDescription | None = None,
     ) -> None:
         super().__init__()
-        MotorFaultConfig(joint_name, angle_rad, start_s, end_s).validate()
+        robot = robot if robot is not None else robot_description()
+        MotorFaultConfig(joint_name, angle_rad, start_s, end_s).validate(robot)
         self._plant = plant
-        self._joint = plant.GetJointByName(joint_name)
+        self._joint = plant.GetJointByName(robot.model_joint_name(joint_name))
         self._angle_rad = angle_rad
         self._start_s = start_s
         self._end_s = end_s
@@ -87,10 +97,16 @@ class MotorFault(LeafSystem):
 
 
 def AddMotorFault(
-    builder: DiagramBuilder, plant: MultibodyPlant, config: MotorFaultConfig
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    config: MotorFaultConfig,
+    *,
+    robot: RobotDescription | None = None,
 ) -> MotorFault:
     """Adds the fault of `config` as the system "motor_fault_<joint>"."""
     return builder.AddNamedSystem(
         f"motor_fault_{config.joint}",
-        MotorFault(plant, config.joint, config.angle_rad, config.start_s, config.end_s),
+        MotorFault(
+            plant, config.joint, config.angle_rad, config.start_s, config.end_s, robot=robot
+        ),
     )

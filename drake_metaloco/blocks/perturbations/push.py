@@ -12,9 +12,9 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce_, MultibodyPla
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
+from drake_metaloco.robots import RobotDescription, robot_description
 
 # A push of more than 100 N (4.4 times the robot's 22.8 N weight; the paper's pushes are
 # 10 N) is not an experiment with this robot but a way to make the physics diverge.
@@ -168,10 +168,16 @@ class BaseForceSchedule(LeafSystem):
 
 
 def AddPushes(
-    builder: DiagramBuilder, plant: MultibodyPlant, pushes: Sequence[PushConfig]
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    pushes: Sequence[PushConfig],
+    *,
+    robot: RobotDescription | None = None,
 ) -> BaseForceSchedule:
-    """Adds the pushes on the base as the system "push", wired to the plant."""
-    base = plant.GetBodyByName(robot.BASE_BODY_NAME)
+    """Adds the pushes on the robot's base (default: SpotMicro's) as the system "push",
+    wired to the plant."""
+    robot = robot if robot is not None else robot_description()
+    base = plant.GetBodyByName(robot.base_body)
     schedule = builder.AddNamedSystem("push", BaseForceSchedule(base.index(), pushes))
     builder.Connect(schedule.get_output_port(), plant.get_applied_spatial_force_input_port())
     return schedule

@@ -27,6 +27,12 @@ from drake_metaloco.learning.planning.reward import StateIndices, WalkingReward
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, ConstrainedActionSampler
 from drake_metaloco.learning.settings import check_fields, check_range, check_types
 
+#: The joint counts settings are checked against unless the caller gives its robot's
+#: (`MpcConfig.from_dict(..., num_joints=..., joints_per_leg=...)`): the default robot's,
+#: the SpotMicro's. This package knows no robot; the robot side passes its description's.
+DEFAULT_NUM_JOINTS = 12
+DEFAULT_JOINTS_PER_LEG = 3
+
 #: Model rows one control step may evaluate (candidates × horizon × iterations): the
 #: shipped planners use 1 000 to 10 000; beyond this a step's tensors outgrow memory.
 MAX_MODEL_ROWS_PER_STEP = 1_000_000
@@ -50,10 +56,11 @@ class MpcConfig:
     max_velocity: float = 8.0
     max_acceleration: float = 80.0
     max_jerk: float = 8000.0
-    # Half-width of the joint-target box around the nominal pose per joint type
-    # (hip roll, hip pitch, knee); None is the authors' box, `robot.ACTION_HALF_RANGE`.
-    action_half_range: tuple[float, float, float] | None = None
-    # Centre of that box, 12 joint angles in the robot's joint order; None is the
+    # Half-width of the joint-target box around the nominal pose, one per joint of a leg
+    # (hip roll, hip pitch, knee); None is the robot's own box (the SpotMicro's: the
+    # authors').
+    action_half_range: tuple[float, ...] | None = None
+    # Centre of that box, one angle per joint in the robot's joint order; None is the
     # four-legged nominal pose. A three-legged stance (`drake_metaloco.programs.stance`) goes here.
     nominal_joint_positions: tuple[float, ...] | None = None
     # The box centre once the scenario's lower leg is lost (a three-legged stance), for an
@@ -65,29 +72,36 @@ class MpcConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any], where: str = "mpc") -> MpcConfig:
+    def from_dict(
+        cls,
+        values: dict[str, Any],
+        where: str = "mpc",
+        *,
+        num_joints: int = DEFAULT_NUM_JOINTS,
+        joints_per_leg: int = DEFAULT_JOINTS_PER_LEG,
+    ) -> MpcConfig:
         """The settings `values` hold (a recipe's `mpc`, an expert.json's); a ValueError
         naming the field (`where`.NAME) for an unknown one, a wrong type or range, or
-        the planner option. Without `planner_options`: the planner's budget."""
+        the planner option. Without `planner_options`: the planner's budget. The action
+        box takes `joints_per_leg` half-widths and its centres `num_joints` angles: the
+        robot's counts, which its caller gives (by default the SpotMicro's)."""
         check_fields(cls, values, where)
         values = dict(values)  # the caller's mapping is left as it was
+        _check_joint_counts(num_joints, joints_per_leg)
         if values.get("action_half_range") is not None:
             try:
                 half_range = tuple(float(v) for v in values["action_half_range"])
             except (TypeError, ValueError):
                 half_range = ()
-            if len(half_range) != 3 or not all(0 < v < math.inf for v in half_range):
+            if len(half_range) != joints_per_leg or not all(0 < v < math.inf for v in half_range):
                 raise ValueError(
-                    "action_half_range needs 3 positive numbers (hip roll, hip pitch, knee), "
-                    f"got {values['action_half_range']!r}"
+                    f"action_half_range needs {joints_per_leg} positive numbers, one per "
+                    f"joint of a leg (hip roll, hip pitch, knee), got "
+                    f"{values['action_half_range']!r}"
                 )
             values["action_half_range"] = half_range
-        values["nominal_joint_positions"] = joint_angles_or_none(
-            values.get("nominal_joint_positions"), "nominal_joint_positions"
-        )
-        values["stance_after_loss"] = joint_angles_or_none(
-            values.get("stance_after_loss"), "stance_after_loss"
-        )
+        for name in ("nominal_joint_positions", "stance_after_loss"):
+            values[name] = joint_angles_or_none(values.get(name), name, num_joints)
         # After the angles' own checks above (which take any sequence, an array too).
         check_types(cls, values, where)
         for name in ("control_period_s", "max_velocity", "max_acceleration", "max_jerk"):
@@ -113,16 +127,26 @@ def with_planner_overrides(config: MpcConfig, overrides: dict[str, Any]) -> MpcC
     return dataclasses.replace(config, planner=planner, planner_options=options | checked)
 
 
-def joint_angles_or_none(values: Any, what: str) -> tuple[float, ...] | None:
-    """12 finite joint angles (rad) as a tuple, or None; ValueError naming `what` else."""
+def _check_joint_counts(num_joints: int, joints_per_leg: int) -> None:
+    """ValueError unless the counts are positive integers, the one a multiple of the other."""
+    counts = {"num_joints": num_joints, "joints_per_leg": joints_per_leg}
+    if not all(type(v) is int and v >= 1 for v in counts.values()) or num_joints % joints_per_leg:
+        raise ValueError(f"joint counts must be positive, whole legs' worth, got {counts}")
+
+
+def joint_angles_or_none(
+    values: Any, what: str, num_joints: int = DEFAULT_NUM_JOINTS
+) -> tuple[float, ...] | None:
+    """`num_joints` finite joint angles (rad) as a tuple, or None; ValueError naming
+    `what` else."""
     if values is None:
         return None
     try:
         angles = tuple(float(v) for v in values)
     except (TypeError, ValueError):
         angles = ()
-    if len(angles) != 12 or not all(np.isfinite(angles)):
-        raise ValueError(f"{what} needs 12 finite joint angles (rad), got {values!r}")
+    if len(angles) != num_joints or not all(np.isfinite(angles)):
+        raise ValueError(f"{what} needs {num_joints} finite joint angles (rad), got {values!r}")
     return angles
 
 
