@@ -100,3 +100,18 @@ all_at_once:
   friction: {times_s: [0.0, 10.0, 10.0], values: [0.8, 0.8, 0.2]}
   amputations:
     - {leg: rear_left, start_s: 14.0}
+
+a1:
+  description: "The Unitree A1 on flat ground, friction 0.8, commanded forward velocity 0.5 m/s."
+  robot: a1
+
+a1_slippery:
+  description: "The Unitree A1 on slippery ground, friction 0.2."
+  robot: a1
+  friction: {times_s: [0.0], values: [0.2]}
+
+a1_damaged_motor:
+  description: "The Unitree A1 with its front-right hip-pitch motor blocked at 0.5 rad from the start."
+  robot: a1
+  motor_faults:
+    - {joint: front_right_hip_pitch, angle_rad: 0.5, start_s: 0.0}

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pydot
 
-from drake_metaloco.blocks.controllers import DEFAULT_CONTROLLER, make_controller
+from drake_metaloco.blocks.controllers import make_controller
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.programs.artifacts import (
     OutputError,
@@ -23,6 +23,8 @@ from drake_metaloco.programs.artifacts import (
     interrupted,
 )
 from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.simulate import scenario_controller
+from drake_metaloco.robots import robot_description
 from drake_metaloco.scenario import load_scenario, scenario_names
 
 
@@ -30,8 +32,11 @@ def render_scenario_svg(scenario_name: str, controller: str | None = None) -> by
     """The SVG of a scenario's diagram (with `controller`, default the scenario's own),
     from Drake's `GetGraphvizString`."""
     scenario = load_scenario(scenario_name)
-    controller = controller or scenario.controller or DEFAULT_CONTROLLER
-    systems = MakeScenarioDiagram(scenario, make_controller(controller), name=scenario_name)
+    robot = robot_description(scenario.robot)
+    controller = controller or scenario_controller(scenario)
+    systems = MakeScenarioDiagram(
+        scenario, make_controller(controller, robot=robot), name=scenario_name
+    )
     graphviz = systems.diagram.GetGraphvizString(max_depth=1)
     (graph,) = pydot.graph_from_dot_data(graphviz)
     return graph.create_svg()

@@ -80,12 +80,14 @@ def run_task(task: EpisodeTask) -> tuple[dict[str, Any], dict[str, np.ndarray] |
     from drake_metaloco.blocks.observation import FORWARD_VELOCITY
     from drake_metaloco.diagram import MakeScenarioDiagram
     from drake_metaloco.episode import EpisodeRunner, episode_metrics
+    from drake_metaloco.robots import robot_description
     from drake_metaloco.scenario import load_scenario
 
     cache_key = (task.controller, task.scenario, task.scenario_text)
     if cache_key not in _RUNNERS:
         scenario = load_scenario(task.scenario, text=task.scenario_text or None)
-        systems = MakeScenarioDiagram(scenario, make_controller(task.controller))
+        robot = robot_description(scenario.robot)
+        systems = MakeScenarioDiagram(scenario, make_controller(task.controller, robot=robot))
         _RUNNERS[cache_key] = (EpisodeRunner(systems), scenario)
     runner, scenario = _RUNNERS[cache_key]
     log = runner.run(duration_s=task.duration_s or scenario.duration_s, seed=task.seed)

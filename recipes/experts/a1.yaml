@@ -1,0 +1,27 @@
+# python -m drake_metaloco.train --recipe recipes/experts/a1.yaml --out models/learned/experts/a1
+# The Unitree A1's expert on flat ground: default_fast.yaml's recipe (3 random episodes,
+# 15 epochs, iCEM 200 x 2 x H 10) with the A1's walking height as the reward's target.
+condition: a1
+episodes: 60
+random_episodes: 3
+episode_duration_s: 10.0
+seed: 0
+epochs_per_episode: 15
+batch_size: 256
+learning_rate: 0.001
+heldout_fraction: 0.1
+mpc:
+  planner: icem
+  planner_options:
+    population: 200
+    iterations: 2
+    horizon: 10
+  reward_options:
+    height_target: 0.294
+  constrained: true
+  control_period_s: 0.02
+  max_velocity: 8.0
+  max_acceleration: 80.0
+  max_jerk: 8000.0
+init_from: null
+init_data: false
