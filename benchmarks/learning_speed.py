@@ -115,7 +115,8 @@ def write_report(rows: list[dict[str, Any]], out: Path, target: float, window: i
     lines = [
         f"From scratch until the {window}-episode mean distance of the training episodes "
         f"reaches {target} m (episodes counted from the first, random ones included). "
-        f"CPU: {rows[0]['cpu']}. Command: `python benchmarks/learning_speed.py`.",
+        f"CPU: {', '.join(sorted({row['cpu'] for row in rows}))}. "
+        "Command: `python benchmarks/learning_speed.py`.",
         "",
         "| label | recipe and changes | seeds | reached | episodes per seed | transitions "
         "per seed | wall time per seed (min) | mean episodes | mean transitions | "
