@@ -33,7 +33,7 @@ into the same folder appears beside SAC and PPO. `--out` gets:
 
 - peers.csv: one row per (algorithm, budget, seed): library and version,
   hyperparameters, distance, fall rate, training wall time up to that budget;
-- peers.md: the table, mean and spread over seeds per algorithm and budget;
+- report.md: the table, mean and spread over seeds per algorithm and budget;
 - peers.png: distance against transitions, with our expert's training (its shipped
   `training_log.csv`: the 10-episode mean distance of its training episodes).
 """
@@ -403,7 +403,7 @@ def expert_at(path: Path, transitions: int) -> float | None:
 
 
 def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None) -> None:
-    """peers.csv, peers.md (the table) and peers.png (distance against transitions)."""
+    """peers.csv, report.md (the table) and peers.png (distance against transitions)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -475,7 +475,7 @@ def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None
     figure.tight_layout()
     figure.savefig(out / "peers.png", dpi=120)
     plt.close(figure)
-    (out / "peers.md").write_text("\n".join(lines) + "\n")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -617,7 +617,7 @@ def main(argv: list[str] | None = None) -> int:
 
         expert_log = learned_root("experts") / "default" / "training_log.csv"
     write_results(rows, args.out, expert_log)
-    print((args.out / "peers.md").read_text())
+    print((args.out / "report.md").read_text())
     return 0
 
 

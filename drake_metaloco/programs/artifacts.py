@@ -52,7 +52,7 @@ class OutputError(ValueError):
 #: The files that make a folder a finished artifact: a model, or a study's results.
 #: (Literal names: the modules that define them import this one.)
 FINISHED_MODEL_FILES = ("expert.json", "meta.json")
-FINISHED_STUDY_FILES = ("summary.json", "study.json")
+FINISHED_STUDY_FILES = ("summary.json", "study.json", "report.md")
 
 
 def check_output_folder(out: Path) -> None:

@@ -90,6 +90,8 @@ def evaluate(
     out = out or default_output(study_name, episodes, seed, duration_s, study.default_episodes)
     check_output_folder(out)
     refuse_finished(out, files=FINISHED_MODEL_FILES, instead="choose another --out")
+    if not (out / OPTIONS_FILE).is_file():  # a report, but not a study's: a benchmark's
+        refuse_finished(out, files=("report.md",), instead="choose another --out")
     run_episodes = functools.partial(
         run_tasks,
         workers=workers,
@@ -130,7 +132,7 @@ def _evaluate_in(
     options_text = json_text(options)
     if not (out / OPTIONS_FILE).is_file() or (out / OPTIONS_FILE).read_text() != options_text:
         atomic_write_text(out / OPTIONS_FILE, options_text)
-    _check_controllers({task.controller for task in tasks})  # before anything is removed
+    _check_controllers(tasks)  # before anything is removed
     if rerun_keys:
         table.remove(rerun_keys)
         for key in rerun_keys:
@@ -341,12 +343,21 @@ def _speed_section(out: Path) -> str:
     return "\n".join(lines) + "\n\n"
 
 
-def _check_controllers(controllers: set[str]) -> None:
-    """Fails before any episode runs if a controller cannot be built."""
+def _check_controllers(tasks: Sequence[EpisodeTask]) -> None:
+    """Fails before any episode runs if a controller cannot be built for the robot of a
+    scenario it runs in (a missing model: a ControllerError naming it)."""
     from drake_metaloco.blocks.controllers import make_controller
+    from drake_metaloco.robots import robot_description
+    from drake_metaloco.scenario import load_scenario
 
-    for controller in sorted(controllers):
-        make_controller(controller)
+    robots = {
+        (scenario, text): load_scenario(scenario, text=text or None).robot
+        for scenario, text in {(task.scenario, task.scenario_text) for task in tasks}
+    }
+    for controller, robot in sorted(
+        {(task.controller, robots[task.scenario, task.scenario_text]) for task in tasks}
+    ):
+        make_controller(controller, robot=robot_description(robot))
 
 
 def main(argv: list[str] | None = None) -> int:

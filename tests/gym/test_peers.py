@@ -68,7 +68,7 @@ def test_the_peers_command_trains_evaluates_and_writes_the_table_and_plot(tmp_pa
         assert row["library"].startswith("stable-baselines3 ")
         assert float(row["fall_rate"]) in (0.0, 1.0)  # one evaluation episode
         assert int(row["eval_episodes"]) == 1
-    table = (tmp_path / "peers.md").read_text()
+    table = (tmp_path / "report.md").read_text()
     assert "| SAC |" in table and "| PPO |" in table and "our expert" in table.lower()
     assert (tmp_path / "peers.png").stat().st_size > 1000
 
@@ -115,7 +115,7 @@ def test_pets_trains_evaluates_and_continues_from_its_checkpoint(tmp_path):
         hyperparameters = json.loads(row["hyperparameters"])  # every setting, stated
         assert hyperparameters["planning_horizon"] == 2 and hyperparameters["model_lr"] == 2.8e-4
         assert float(row["fall_rate"]) in (0.0, 1.0)
-    table = (tmp_path / "peers.md").read_text()
+    table = (tmp_path / "report.md").read_text()
     assert "| PETS | mbrl-lib 0.2.0 | note 1 |" in table and "Note 1: `{" in table
 
 

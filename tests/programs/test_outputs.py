@@ -77,7 +77,8 @@ def test_no_command_pointed_at_a_shipped_folder_changes_it(monkeypatch, capsys, 
             assert "choose a new --out" in refused(meta_train, [*recipe, "--out", folder])
         if not is_study:
             line = refused(evaluate, ["--study", "expert", "--out", folder])
-            assert f"{folder} holds a finished model" in line
+            # A model, or a benchmark's report (results/learning_speed, results/peers).
+            assert f"{folder} holds a finished" in line
             continue
         options = json.loads((folder / "study.json").read_text())
         other = "expert" if options["study"] != "expert" else "planners"
