@@ -115,3 +115,13 @@ a1_damaged_motor:
   robot: a1
   motor_faults:
     - {joint: front_right_hip_pitch, angle_rad: 0.5, start_s: 0.0}
+
+a1_sequence:
+  description: "The Unitree A1 for 20 s: default, blocked front-right hip, slippery, lateral force; changes every 5 s (the sequence scenario's events)."
+  robot: a1
+  duration_s: 20.0
+  motor_faults:
+    - {joint: front_right_hip_pitch, angle_rad: 0.5, start_s: 5.0, end_s: 10.0}
+  friction: {times_s: [0.0, 10.0, 10.0, 15.0, 15.0], values: [0.8, 0.8, 0.2, 0.2, 0.8]}
+  pushes:
+    - {start_s: 15.0, duration_s: 5.0, force_N: [0.0, 3.5, 0.0]}

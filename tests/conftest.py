@@ -1,5 +1,6 @@
 import os
 import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -46,3 +47,67 @@ def build():
         return EpisodeRunner(systems)
 
     return _build
+
+
+#: Tiny settings over the A1 recipes: one random and one MPC episode of 0.2 s, a tiny planner.
+TINY_A1_TRAINING = (
+    "episodes=1",
+    "random_episodes=1",
+    "episode_duration_s=0.2",
+    "epochs_per_episode=1",
+    "batch_size=32",
+    "mpc.planner_options={population: 16, iterations: 1, horizon: 2}",
+)
+TINY_A1_META_TRAINING = (
+    "reptile.outer_iterations=4",
+    "reptile.inner_steps=1",
+    "reptile.inner_batch_size=32",
+    "reptile.joint_fit_steps=2",
+    "reptile.log_every=2",
+)
+
+
+def _needs_the_a1_model():
+    import importlib.util
+
+    if importlib.util.find_spec("pybullet_data") is None:
+        message = 'the A1 model comes with pybullet: pip install -e ".[a1]"'
+        if os.environ.get("CI", "").lower() in ("true", "1"):
+            pytest.fail(f"CI=true and {message}", pytrace=False)
+        pytest.skip(message)
+
+
+@pytest.fixture(scope="session")
+def tiny_a1_models(tmp_path_factory):
+    """Stand-ins for the A1's models, made by the shipped recipes (recipes/experts/a1*.yaml,
+    recipes/meta/a1_three_conditions.yaml) on tiny settings and laid out as
+    models/learned is: ROOT/experts/{a1, a1_slippery, a1_damaged_motor} (the last two
+    fine-tuned from the first, as their recipes say) and ROOT/meta/a1_three_conditions.
+    Returns ROOT; `a1_models_shipped` makes them the shipped ones."""
+    from drake_metaloco.blocks.controllers import registry
+    from drake_metaloco.programs import meta_train, train
+
+    _needs_the_a1_model()
+    root = tmp_path_factory.mktemp("learned")
+    recipes = Path(__file__).resolve().parents[1] / "recipes"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(registry, "learned_root", lambda kind: root / kind)
+        for name in ("a1", "a1_slippery", "a1_damaged_motor"):  # a1 first: the others' start
+            sets = [item for s in TINY_A1_TRAINING for item in ("--set", s)]
+            recipe = recipes / "experts" / f"{name}.yaml"
+            argv = ["--recipe", recipe, *sets, "--out", root / "experts" / name]
+            assert train.main([str(arg) for arg in argv]) == 0, name
+        sets = [item for s in TINY_A1_META_TRAINING for item in ("--set", s)]
+        recipe = recipes / "meta" / "a1_three_conditions.yaml"
+        argv = ["--recipe", recipe, *sets, "--out", root / "meta" / "a1_three_conditions"]
+        assert meta_train.main([str(arg) for arg in argv]) == 0
+    return root
+
+
+@pytest.fixture
+def a1_models_shipped(tiny_a1_models, monkeypatch):
+    """The tiny A1 models as the shipped ones: `expert:a1`, `meta:a1_three_conditions`…"""
+    from drake_metaloco.blocks.controllers import registry
+
+    monkeypatch.setattr(registry, "learned_root", lambda kind: tiny_a1_models / kind)
+    return tiny_a1_models

@@ -372,7 +372,8 @@ def test_a_missing_model_package_is_refused_with_how_to_install_it():
 
 def test_a_robot_is_named_only_in_its_own_module():
     """Adding a robot is its description and its model: no other module of the package
-    names the A1, its model's package or its model's joints and bodies."""
+    names the A1, its model's package or its model's joints and bodies (but the A1's
+    studies, which name the models and scenarios they run)."""
     a1 = robot_description("a1")
     words = {"a1", "pybullet", "pybullet_data", a1.base_body, *a1.model_joint_names}
     words |= {body for leg in a1.legs for body in (leg.foot_body, *leg.lower_leg_bodies)}
@@ -381,7 +382,7 @@ def test_a_robot_is_named_only_in_its_own_module():
     offenders = [
         f"{path.relative_to(ROOT)}:{number}: {line.strip()}"
         for path in sorted(package.rglob("*.py"))
-        if path != package / "robots" / "a1.py"
+        if path not in (package / "robots" / "a1.py", package / "studies" / "unitree_a1.py")
         for number, line in enumerate(path.read_text().splitlines(), 1)
         if pattern.search(line)
     ]

@@ -1,4 +1,5 @@
-"""Meta-training's conditions from the experts: their data, mirrored, cut at a loss."""
+"""Meta-training's conditions from the experts: their robot, their data, mirrored, cut at
+a loss."""
 
 from __future__ import annotations
 
@@ -6,14 +7,13 @@ import csv
 import dataclasses
 from pathlib import Path
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers.mpc import (
     EXPERT_CONFIG_FILE,
     load_expert,
     resolve_expert,
     shipped_experts,
 )
-from drake_metaloco.blocks.controllers.registry import read_model_settings
+from drake_metaloco.blocks.controllers.registry import model_robot, read_model_settings
 from drake_metaloco.blocks.observation import action_mirror, observation_mirror
 from drake_metaloco.blocks.perturbations.amputation import random_loss_step
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
@@ -21,6 +21,7 @@ from drake_metaloco.learning.mirror import mirror_dataset, with_mirror_images
 from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
 from drake_metaloco.programs.train import DATASET_FILE, LOG_FILE
 from drake_metaloco.programs.train_recipe import TrainingConfig
+from drake_metaloco.robots import RobotDescription, robot_description
 from drake_metaloco.scenario import is_own_mirror_image, load_scenario
 
 
@@ -28,15 +29,46 @@ class MetaTrainingError(ValueError):
     """Unknown experts, missing datasets or bad settings."""
 
 
-def load_expert_datasets(experts: list[str]) -> tuple[list[TransitionDataset], list[Path]]:
-    datasets, directories = [], []
+def resolve_experts(experts: list[str]) -> list[Path]:
+    """The experts' directories (a MetaTrainingError naming an unknown one)."""
+    directories = []
     for name in experts:
         try:
-            directory = resolve_expert(name)
+            directories.append(resolve_expert(name))
         except FileNotFoundError:
             raise MetaTrainingError(
                 f"no expert {name!r}; shipped experts: {', '.join(shipped_experts()) or 'none'}"
             ) from None
+    return directories
+
+
+def experts_robot(experts: list[str], directories: list[Path]) -> RobotDescription:
+    """The robot of a meta-model: its experts' (each expert.json's `robot`, the SpotMicro
+    where it has none). Experts of different robots are refused (a MetaTrainingError
+    naming each expert and its robot): one model maps one robot's states and actions."""
+    robots = {}
+    for name, directory in zip(experts, directories, strict=True):
+        path = directory / EXPERT_CONFIG_FILE
+        try:
+            robots[name] = model_robot(read_model_settings(path, ("mpc",)), path)
+        except ValueError as error:
+            raise MetaTrainingError(str(error)) from None
+    if len(set(robots.values())) > 1:
+        raise MetaTrainingError(
+            "the experts are of different robots ("
+            + ", ".join(f"{name}: {robot}" for name, robot in robots.items())
+            + "); a meta-model is of one robot: choose experts of the same robot"
+        )
+    try:
+        return robot_description(next(iter(robots.values())))
+    except ValueError as error:
+        raise MetaTrainingError(f"expert {experts[0]!r}: {error}") from None
+
+
+def load_expert_datasets(experts: list[str], directories: list[Path]) -> list[TransitionDataset]:
+    """Each expert's transitions (a MetaTrainingError naming a missing or bad file)."""
+    datasets = []
+    for name, directory in zip(experts, directories, strict=True):
         path = directory / DATASET_FILE
         if not path.is_file():
             raise MetaTrainingError(f"expert {name!r} has no {DATASET_FILE} in {directory}")
@@ -44,8 +76,7 @@ def load_expert_datasets(experts: list[str]) -> tuple[list[TransitionDataset], l
             datasets.append(TransitionDataset.load(path))
         except ValueError as error:
             raise MetaTrainingError(f"cannot read {path}: {error}") from None
-        directories.append(directory)
-    return datasets, directories
+    return datasets
 
 
 def expert_condition(directory: Path) -> str:
@@ -110,16 +141,23 @@ def transitions_after_the_loss(dataset: TransitionDataset, directory: Path) -> T
 
 
 def expert_conditions(
-    experts: list[str], datasets: list[TransitionDataset], directories: list[Path], mirror: bool
+    experts: list[str],
+    datasets: list[TransitionDataset],
+    directories: list[Path],
+    mirror: bool,
+    robot: RobotDescription | None = None,
 ) -> list[Condition]:
-    """One condition per expert; with `mirror`, every expert's data mirrored left for
-    right too: added to its own condition when the expert's scenario is its own mirror
-    image (flat ground: twice the data), else as a condition of its own, NAME_mirrored
-    (a push to the other side, the other leg missing), with the mirrored stance."""
+    """One condition per expert of `robot` (default: SpotMicro); with `mirror`, every
+    expert's data mirrored left for right too (the robot's mirror): added to its own
+    condition when the expert's scenario is its own mirror image (flat ground: twice the
+    data), else as a condition of its own, NAME_mirrored (a push to the other side, the
+    other leg missing), with the mirrored stance."""
 
+    robot = robot if robot is not None else robot_description()
+    observations, actions = observation_mirror(robot), action_mirror(robot)
     conditions = []
     for name, dataset, directory in zip(experts, datasets, directories, strict=True):
-        _, mpc_config = load_expert(directory)
+        _, mpc_config = load_expert(directory, robot=robot)
         center = mpc_config.nominal_joint_positions
         if mpc_config.stance_after_loss is not None:
             # An expert told of a loss: its condition is the walk after the loss, in the
@@ -131,10 +169,10 @@ def expert_conditions(
             conditions.append(Condition(name, dataset, center))
             continue
         if is_own_mirror_image(load_scenario(expert_condition(directory))) and center is None:
-            doubled = with_mirror_images(dataset, observation_mirror(), action_mirror())
+            doubled = with_mirror_images(dataset, observations, actions)
             conditions.append(Condition(name, doubled, center))
         else:
-            mirrored = mirror_dataset(dataset, observation_mirror(), action_mirror())
+            mirrored = mirror_dataset(dataset, observations, actions)
             mirrored_center = (
                 None if center is None else tuple(robot.mirrored_joint_positions(center))
             )

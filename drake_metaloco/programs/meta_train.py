@@ -8,8 +8,11 @@ and the Reptile, adapter and planner settings. It reads each expert's transition
 (`dataset.npz`, written by the training command), runs first-order Reptile with one
 condition latent per expert, and writes a meta-trained model usable as
 `--controller meta:DIR`: `meta_model.pt` (θ*, latents, condition names), `meta.json`
-(MPC and adaptation settings, and what made it) and the resolved `recipe.yaml`. With
-`pooled: true` it trains the pooled baseline instead, written as an expert.
+(its robot, MPC and adaptation settings, and what made it) and the resolved `recipe.yaml`.
+With `pooled: true` it trains the pooled baseline instead, written as an expert.
+
+A meta-model is of its experts' robot (each expert.json's `robot`; experts of different
+robots are refused), and its controller loads for that robot only.
 """
 
 from __future__ import annotations
@@ -25,7 +28,6 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
-from drake_metaloco import robot
 from drake_metaloco.blocks.controllers import set_torch_threads
 from drake_metaloco.blocks.controllers.meta_adapter import META_CONFIG_FILE, META_MODEL_FILE
 from drake_metaloco.blocks.controllers.mpc import (
@@ -33,7 +35,7 @@ from drake_metaloco.blocks.controllers.mpc import (
     EXPERT_MODEL_FILE,
     load_expert,
 )
-from drake_metaloco.blocks.observation import OBSERVATION_SIZE, REWARD_INDICES
+from drake_metaloco.blocks.observation import observation_names, reward_indices
 from drake_metaloco.learning.dataset import TransitionDataset
 from drake_metaloco.learning.meta.adaptation import AdaptationConfig
 from drake_metaloco.learning.meta.reptile import ReptileConfig, meta_train
@@ -55,7 +57,9 @@ from drake_metaloco.programs.meta_conditions import (
     Condition,
     MetaTrainingError,
     expert_conditions,
+    experts_robot,
     load_expert_datasets,
+    resolve_experts,
 )
 from drake_metaloco.programs.recipes import (
     RECIPE_FILE,
@@ -66,6 +70,7 @@ from drake_metaloco.programs.recipes import (
     recipe_parser,
     recipe_text,
 )
+from drake_metaloco.robots import RobotDescription
 
 
 @dataclasses.dataclass
@@ -127,12 +132,15 @@ def run_meta_training(
 ) -> dict[str, Any]:
     """Meta-trains on the experts' data and writes the meta-trained model to `out`.
 
-    The meta controller plans like the first expert, with `planner_options` merged over
-    that expert's (e.g. fewer CEM iterations, to leave time for the adapter).
+    The meta controller is of the experts' robot and plans like the first expert, with
+    `planner_options` merged over that expert's (e.g. fewer CEM iterations, to leave time
+    for the adapter).
     """
     if len(set(experts)) != len(experts) or not experts:
         raise MetaTrainingError(f"need distinct experts, got {experts}")
-    directories, conditions, mpc_config = _conditions_and_planner(experts, mirror, planner_options)
+    robot, directories, conditions, mpc_config = _conditions_and_planner(
+        experts, mirror, planner_options
+    )
     # Boxes come from the conditions' centres, not from an expert's loss signal.
     mpc_config = dataclasses.replace(mpc_config, stance_after_loss=None)
     adaptation = adaptation or AdaptationConfig()
@@ -159,6 +167,7 @@ def run_meta_training(
     meta_model.metadata["provenance"] = provenance
     atomic_write_file(out / META_MODEL_FILE, meta_model.save)
     settings = {
+        "robot": robot.name,
         "mpc": mpc_config.to_dict(),
         # The action-box centre of each condition (None: the four-legged pose); the MPC
         # plans in the box of the condition the adapter finds most likely.
@@ -170,7 +179,10 @@ def run_meta_training(
     }
     atomic_write_text(out / META_CONFIG_FILE, json.dumps(settings, indent=2, default=str) + "\n")
     if log_rows:
-        atomic_write_csv(out / META_LOG_FILE, log_rows, list(log_rows[-1]))
+        # A column per condition: a row lacks the conditions no inner loop drew since the
+        # last one (an empty cell).
+        columns = ["iteration", "meta_step", *(condition.name for condition in conditions)]
+        atomic_write_csv(out / META_LOG_FILE, log_rows, columns)
         plot_meta_learning_curve(out / META_LOG_FILE, out / META_CURVE_FILE)
     return provenance
 
@@ -217,10 +229,11 @@ def plot_meta_learning_curve(log_path: Path, path: Path) -> None:
     with log_path.open() as file:
         rows = list(csv.DictReader(file))
     names = [name for name in rows[0] if name not in ("iteration", "meta_step")]
-    iterations = [int(row["iteration"]) for row in rows]
     figure, axes = plt.subplots(figsize=(7, 4))
     for name in names:
-        axes.plot(iterations, [float(row[name]) for row in rows], label=name, linewidth=1)
+        logged = [row for row in rows if row[name]]  # empty: not drawn since the last row
+        iterations = [int(row["iteration"]) for row in logged]
+        axes.plot(iterations, [float(row[name]) for row in logged], label=name, linewidth=1)
     axes.set_yscale("log")
     axes.set_xlabel("outer iteration")
     axes.set_ylabel("inner-loop loss (normalised Δs MSE)")
@@ -250,8 +263,11 @@ def run_pooled_training(
         raise MetaTrainingError(f"need distinct experts, got {experts}")
     if epochs < 1:
         raise MetaTrainingError(f"pooled_epochs must be at least 1, got {epochs}")
-    directories, conditions, mpc_config = _conditions_and_planner(experts, mirror, planner_options)
-    pooled = TransitionDataset(OBSERVATION_SIZE, robot.NUM_JOINTS)
+    robot, directories, conditions, mpc_config = _conditions_and_planner(
+        experts, mirror, planner_options
+    )
+    state_dim, action_dim = len(observation_names(robot)), robot.num_joints
+    pooled = TransitionDataset(state_dim, action_dim)
     for condition in conditions:
         for index in range(condition.dataset.num_episodes):
             pooled.add_episode(*condition.dataset.episode(index))
@@ -260,9 +276,7 @@ def run_pooled_training(
     start = time.perf_counter()
     with torch.random.fork_rng():
         torch.manual_seed(seed)
-        model = ForwardModel(
-            ForwardModelConfig(state_dim=OBSERVATION_SIZE, action_dim=robot.NUM_JOINTS)
-        )
+        model = ForwardModel(ForwardModelConfig(state_dim=state_dim, action_dim=action_dim))
     model.set_normalization(pooled)
     losses = fit_forward_model(
         model, pooled, epochs=epochs, generator=torch.Generator().manual_seed(seed)
@@ -283,27 +297,32 @@ def run_pooled_training(
     }
     metadata = {"pooled_from": list(experts)}
     atomic_write_file(out / EXPERT_MODEL_FILE, lambda path: model.save(path, metadata=metadata))
-    expert = {"mpc": mpc_config.to_dict(), "training": provenance}
+    expert = {"robot": robot.name, "mpc": mpc_config.to_dict(), "training": provenance}
     atomic_write_text(out / EXPERT_CONFIG_FILE, json.dumps(expert, indent=2) + "\n")
     return provenance
 
 
 def _conditions_and_planner(
     experts: list[str], mirror: bool, planner_options: dict[str, Any] | None
-) -> tuple[list[Path], list[Condition], MpcConfig]:
-    """The experts' directories, their conditions (their data, `mirror`ed if asked) and
-    the planner the first expert walked with, `planner_options` merged over its own."""
-    datasets, directories = load_expert_datasets(experts)
-    conditions = expert_conditions(experts, datasets, directories, mirror)
-    _, mpc_config = load_expert(directories[0])
+) -> tuple[RobotDescription, list[Path], list[Condition], MpcConfig]:
+    """The experts' robot (one for all, else a MetaTrainingError naming them), their
+    directories, their conditions (their data, `mirror`ed by the robot's mirror if asked)
+    and the planner the first expert walked with, `planner_options` merged over its own."""
+    directories = resolve_experts(experts)
+    robot = experts_robot(experts, directories)
+    datasets = load_expert_datasets(experts, directories)
+    conditions = expert_conditions(experts, datasets, directories, mirror, robot)
+    _, mpc_config = load_expert(directories[0], robot=robot)
     if planner_options:
-        mpc_config = _with_planner_options(mpc_config, planner_options)
-    return directories, conditions, mpc_config
+        mpc_config = _with_planner_options(mpc_config, planner_options, robot)
+    return robot, directories, conditions, mpc_config
 
 
-def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> MpcConfig:
+def _with_planner_options(
+    mpc_config: MpcConfig, options: dict[str, Any], robot: RobotDescription
+) -> MpcConfig:
     """`mpc_config` with `options` merged over its planner options, checked by building
-    the planner once."""
+    the planner once (for `robot`)."""
     if not isinstance(options, dict):
         raise MetaTrainingError(f"planner_options must be a mapping, got {options!r}")
     settings = mpc_config.to_dict()
@@ -311,10 +330,10 @@ def _with_planner_options(mpc_config: MpcConfig, options: dict[str, Any]) -> Mpc
     try:
         merged = MpcConfig.from_dict(settings)
         make_mpc_planner(
-            ForwardModel(ForwardModelConfig(OBSERVATION_SIZE, robot.NUM_JOINTS)),
+            ForwardModel(ForwardModelConfig(len(observation_names(robot)), robot.num_joints)),
             merged,
             *robot.action_limits(merged.action_half_range, merged.nominal_joint_positions),
-            indices=REWARD_INDICES,
+            indices=reward_indices(robot),
         )
     except (TypeError, ValueError) as error:
         raise MetaTrainingError(f"invalid planner_options {options}: {error}") from None

@@ -33,6 +33,7 @@ from drake_metaloco.blocks.controllers.mpc import (
     MpcController,
     resolve_expert,
 )
+from drake_metaloco.blocks.controllers.registry import model_robot, read_model_settings
 from drake_metaloco.blocks.controllers.simple import RandomController
 from drake_metaloco.blocks.observation import observation_names, reward_indices
 from drake_metaloco.diagram import MakeScenarioDiagram
@@ -145,6 +146,12 @@ class Trainer:
             directory = resolve_expert(spec)
         except FileNotFoundError:
             raise TrainingError(f"--init-from: no expert {spec!r}") from None
+        try:
+            # Both robots' models have the same sizes: only expert.json tells them apart.
+            config_path = directory / EXPERT_CONFIG_FILE
+            model_robot(read_model_settings(config_path, ()), config_path, self.robot)
+        except ValueError as error:
+            raise TrainingError(f"--init-from {spec}: {error}") from None
         try:
             source = ForwardModel.load(directory / EXPERT_MODEL_FILE)
             self.model.load_state_dict(source.state_dict())

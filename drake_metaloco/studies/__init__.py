@@ -9,5 +9,6 @@ from drake_metaloco.studies import (  # noqa: F401
     meta,
     sudden_events,
     three_legs,
+    unitree_a1,
     velocity,
 )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -37,23 +38,54 @@ from drake_metaloco.studies.stats import (
 EXPERT_CONDITIONS = ("default", "amputation", "damaged_motor", "push", "slippery", "lateral_force")
 
 
-def _expert_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+def conditions_tasks(
+    label: str, controller: str, conditions: Sequence[str], episodes: int, seed: int
+) -> list[EpisodeTask]:
+    """One expert (row `label`) in each condition (scenario), over the study's seeds."""
     return [
-        EpisodeTask("default expert", condition, DEFAULT_EXPERT, condition, s)
-        for condition in EXPERT_CONDITIONS
+        EpisodeTask(label, condition, controller, condition, s)
+        for condition in conditions
         for s in seeds(seed, episodes)
     ]
 
 
-def _expert_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
-    lines = table_head("condition", "ours: success, distance", "paper")
+def conditions_report(
+    rows: list[dict[str, Any]],
+    out: Path,
+    *,
+    label: str,
+    conditions: Sequence[str],
+    reference: dict[str, str],
+    reference_column: str,
+    title: str,
+) -> tuple[list[str], dict[str, Any]]:
+    """One expert's line per condition (its success and distance beside `reference`'s
+    text), and its bar plot `distance_per_condition.png`: the report's lines and summary."""
+    lines = table_head("condition", "ours: success, distance", reference_column)
     summary = {}
-    for condition, cell in one_row_cells(rows, "default expert", EXPERT_CONDITIONS):
+    for condition, cell in one_row_cells(rows, label, conditions):
         summary[condition] = cell_summary(cell)
         lines.append(
-            f"| {condition} | {format_cell(summary[condition])} | {PAPER_EXPERT[condition]} |"
+            f"| {condition} | {format_cell(summary[condition])} | {reference[condition]} |"
         )
-    bar_plot(summary, out / "distance_per_condition.png", "default expert, 10 s episodes")
+    bar_plot(summary, out / "distance_per_condition.png", title)
+    return lines, summary
+
+
+def _expert_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return conditions_tasks("default expert", DEFAULT_EXPERT, EXPERT_CONDITIONS, episodes, seed)
+
+
+def _expert_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, dict[str, Any]]:
+    lines, summary = conditions_report(
+        rows,
+        out,
+        label="default expert",
+        conditions=EXPERT_CONDITIONS,
+        reference=PAPER_EXPERT,
+        reference_column="paper",
+        title="default expert, 10 s episodes",
+    )
     return "\n".join(lines), summary
 
 

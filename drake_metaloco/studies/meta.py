@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,37 +89,66 @@ def _table1_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
 SEQUENCE_ROWS = (("meta-trained", META_FOUR), ("default expert", DEFAULT_EXPERT), *ATTRIBUTION_ROWS)
 
 
-def _sequence_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+def sequence_tasks(
+    study_rows: Sequence[tuple[str, str]], scenario: str, episodes: int, seed: int
+) -> list[EpisodeTask]:
+    """Each (label, controller) row in a sequence scenario, keeping the time series (the
+    condition likelihoods' plot)."""
     return [
-        EpisodeTask(label, "sequence", controller, "sequence", s, keep_series=True)
-        for label, controller in SEQUENCE_ROWS
+        EpisodeTask(label, scenario, controller, scenario, s, keep_series=True)
+        for label, controller in study_rows
         for s in seeds(seed, episodes)
     ]
 
 
-def _sequence_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
-    lines = table_head("model", "success", "distance in 20 s", "paper")
+def sequence_report(
+    rows: Rows,
+    out: Path,
+    *,
+    study_rows: Sequence[tuple[str, str]],
+    scenario: str,
+    compared: tuple[str, str],
+    paper: dict[str, str] | None,
+    likelihoods_title: str,
+    likelihoods_file: str,
+) -> tuple[list[str], dict[str, Any]]:
+    """A line per row (success, distance in 20 s, the paper's figure unless `paper` is
+    None), Welch's p-value on the distance of the `compared` rows (meta-trained, its
+    baseline) and the likelihood plot of the first: the report's lines and summary."""
+    lines = table_head("model", "success", "distance in 20 s", *(("paper",) if paper else ()))
     summary: dict[str, Any] = {}
-    for label, cell in one_scenario_cells(rows, SEQUENCE_ROWS, "sequence"):
+    for label, cell in one_scenario_cells(rows, study_rows, scenario):
         summary[label] = cell_summary(cell)
         s = summary[label]
-        paper = PAPER_SEQUENCE.get(label, "—")  # the attribution rows are not in the paper
-        lines.append(f"| {label} | {format_success(s)} | {format_distance(s)} | {paper} |")
-    if "meta-trained" in summary and "default expert" in summary:
+        figures = (paper.get(label, "—"),) if paper else ()  # rows not in the paper: a dash
+        lines.append(table_row(label, format_success(s), format_distance(s), *figures))
+    meta, baseline = compared
+    if meta in summary and baseline in summary:
         groups = group_rows(rows)
         p = welch_p_value(
-            *(
-                [r["distance_m"] for r in groups[(label, "sequence")]]
-                for label in ("meta-trained", "default expert")
-            )
+            *([r["distance_m"] for r in groups[(label, scenario)]] for label in compared)
         )
         summary["p_value_distance"] = p
-        lines.append(f"\nWelch t-test on distance, meta-trained vs default expert: p = {p:.2g}.")
-    likelihood_plot(
+        lines.append(f"\nWelch t-test on distance, {meta} vs {baseline}: p = {p:.2g}.")
+    likelihood_plot(rows, meta, out / likelihoods_file, likelihoods_title)
+    return lines, summary
+
+
+def _sequence_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    return sequence_tasks(SEQUENCE_ROWS, "sequence", episodes, seed)
+
+
+def _sequence_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    lines, summary = sequence_report(
         rows,
-        "meta-trained",
-        out / "sequence_condition_likelihoods.png",
-        "sequence: default → blocked hip (5 s) → slippery (10 s) → lateral force (15 s)",
+        out,
+        study_rows=SEQUENCE_ROWS,
+        scenario="sequence",
+        compared=("meta-trained", "default expert"),
+        paper=PAPER_SEQUENCE,
+        likelihoods_title="sequence: default → blocked hip (5 s) → slippery (10 s) → "
+        "lateral force (15 s)",
+        likelihoods_file="sequence_condition_likelihoods.png",
     )
     return "\n".join(lines), summary
 

@@ -38,6 +38,8 @@ LISTED = (
     "sequence",
     "decreasing_friction",
     "friction_sweep",
+    "a1_expert",
+    "a1_sequence",
 )
 
 #: Every study by name, in the order of LISTED; each study module registers its own.
