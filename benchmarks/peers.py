@@ -449,7 +449,13 @@ def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None
         )
         if has_expert:
             expert = expert_at(expert_log, transitions)
-            line += f" {expert:.2f} |" if expert is not None else " (before its first 10) |"
+            trained_to = int(expert_curve(expert_log)[0][-1])
+            if expert is None:
+                line += " (before its first 10) |"
+            elif transitions > trained_to:  # its training ended before this budget
+                line += f" {expert:.2f} (its last, at {trained_to}) |"
+            else:
+                line += f" {expert:.2f} |"
         lines.append(line)
     lines.extend(f"\nNote {number}: `{text}`" for number, text in enumerate(notes, 1))
     for algorithm in sorted({row["algorithm"] for row in rows}):
