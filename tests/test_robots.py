@@ -402,7 +402,7 @@ def test_simulate_runs_a_scenario_on_another_robot_with_its_default_controller(t
         timeout=300,
     )
     assert result.returncode == 0, result.stderr
-    assert "amputation with stand" in result.stdout
+    assert "amputation with expert:a1" in result.stdout
     assert "robot a1 (the scenario's: spotmicro)" in result.stdout
     bad = subprocess.run(
         [sys.executable, "-m", "drake_metaloco.simulate", "--robot", "b2", "--no-replay"],

@@ -77,5 +77,5 @@ DESCRIPTION = RobotDescription(
     # The hip (abduction) joints turn about x: their angles change sign in the mirror.
     mirror_negated_joint_types=("hip_roll",),
     reflected_inertia_kg_m2=(0.01, 0.01, 0.01),
-    default_controller="stand",  # no A1 experts are trained yet
+    default_controller="expert:a1",
 )
