@@ -98,7 +98,7 @@ register(
         A1_SEQUENCE,
         "the A1's 20 s sequence: the A1 meta-model (flat, slippery and blocked-motor "
         "experts) vs the A1 expert",
-        20,
+        10,  # per row: 20 s A1 episodes are slow on two cores; the p-value says enough
         _a1_sequence_tasks,
         _a1_sequence_report,
     ),

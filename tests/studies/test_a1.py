@@ -31,7 +31,7 @@ def test_the_a1_studies_tasks():
     assert [t.seed for t in expert] == seeds(0, 10)
     assert STUDIES["a1_expert"].default_episodes == 10
     sequence = STUDIES["a1_sequence"].tasks(20, 0)
-    assert STUDIES["a1_sequence"].default_episodes == 20
+    assert STUDIES["a1_sequence"].default_episodes == 10
     assert {(t.row, t.controller) for t in sequence} == {
         ("meta-trained", "meta:a1_three_conditions"),
         ("A1 expert", "expert:a1"),
