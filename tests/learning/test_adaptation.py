@@ -349,3 +349,148 @@ def test_the_switching_filter_keeps_a_condition_until_the_evidence_persists(meta
     window = task_arrays(THETAS[2], 25, 77)
     assert longer.adapt(*window).condition_index == 2
     assert longer.adapt(*window).transitions == 5
+
+
+# Settings, edge cases and the filter: behaviour a mutation run (docs/mutation-testing.md)
+# found no test of.
+
+
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        ({"window": 0}, "window must be positive"),
+        ({"inner_steps": -1}, "inner_steps >= 0"),
+        ({"switch_probability": 0.0}, r"switch_probability must be in \(0, 1\]"),
+        ({"switch_probability": 1.5}, r"switch_probability must be in \(0, 1\]"),
+        ({"score_window": 0}, r"score_window must be positive \(or None\)"),
+        ({"learning_rate": 0.0}, "learning rates must be positive"),
+        ({"latent_learning_rate": 0.0}, "learning rates must be positive"),
+        ({"optimizer": "lbfgs"}, "optimizer must be 'adam' or 'sgd', got lbfgs"),
+        ({"temperature": 0.0}, "temperature must be positive"),
+    ],
+)
+def test_a_bad_adaptation_setting_is_refused_by_name(settings, message):
+    with pytest.raises(ValueError, match=message):
+        AdaptationConfig(**settings)
+
+
+def test_the_smallest_valid_adaptation_settings_are_accepted(meta_model):
+    smallest = AdaptationConfig(
+        window=1,
+        inner_steps=0,
+        score_window=1,
+        switch_probability=1.0,
+        latent_learning_rate=0.5,
+        optimizer="sgd",
+    )
+    result = MetaAdapter(meta_model, smallest).adapt(*task_arrays(THETAS[0], 3, 5))
+    assert result.transitions == 1
+    with pytest.raises(ValueError, match="default_condition 4 is not one of the 4 conditions"):
+        MetaAdapter(meta_model, AdaptationConfig(default_condition=4))
+
+
+def test_a_bad_window_names_the_array_and_the_row_counts(meta_model):
+    adapter = MetaAdapter(meta_model)
+    states, actions, next_states = task_arrays(THETAS[0], 5, 81)
+    with pytest.raises(ValueError, match=r"^states must have shape \(T, 4\), got \(5, 3\)"):
+        adapter.adapt(states[:, :3], actions, next_states)
+    with pytest.raises(ValueError, match=r"^actions must have shape \(T, 2\), got \(2,\)"):
+        adapter.adapt(states, actions[0], next_states)
+    with pytest.raises(ValueError, match=r"^next_states must have shape \(T, 4\)"):
+        adapter.adapt(states, actions, next_states[None])
+    with pytest.raises(ValueError, match="the same number of rows; got 4, 5, 3"):
+        adapter.adapt(states[:4], actions, next_states[:3])
+
+
+def test_empty_one_dimensional_arrays_are_no_transitions(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(default_condition=1))
+    result = adapter.adapt(np.zeros(0), np.zeros(0), np.zeros(0))
+    assert result.transitions == 0 and result.condition_index == 1
+    assert bool(torch.isnan(adapter.condition_losses(np.zeros(0), np.zeros(0), np.zeros(0))).all())
+
+
+def test_without_transitions_the_result_names_the_default_condition(
+    meta_model, condition_output_model
+):
+    empty = (np.zeros((0, 4)), np.zeros((0, 2)), np.zeros((0, 4)))
+    result = MetaAdapter(meta_model, AdaptationConfig(default_condition=2)).adapt(*empty)
+    assert result.condition_name == meta_model.condition_names[2]
+    assert result.delta_normalization is None  # the shared one of θ*
+    adapter = MetaAdapter(condition_output_model, AdaptationConfig(default_condition=1))
+    result = adapter.adapt(*empty)
+    mean, std = condition_output_model.delta_normalization(1)
+    torch.testing.assert_close(result.delta_normalization[0], mean)
+    torch.testing.assert_close(result.delta_normalization[1], std)
+
+
+def test_one_transition_is_scored(meta_model):
+    adapter = MetaAdapter(meta_model)
+    states, actions, next_states = tensors(task_arrays(THETAS[2], 1, 9))
+    losses = adapter.condition_losses(states, actions, next_states)
+    with torch.no_grad():
+        expected = torch.stack(
+            [meta_model.model.loss(states, actions, next_states, c) for c in meta_model.latents]
+        )
+    torch.testing.assert_close(losses, expected)
+
+
+def test_a_condition_whose_loss_is_nan_is_never_likely(meta_model):
+    adapter = MetaAdapter(meta_model)
+    likelihoods = adapter.likelihoods(torch.tensor([0.5, math.nan, 0.2, 0.3]))
+    assert float(likelihoods[1]) == 0.0
+    assert float(likelihoods.sum()) == pytest.approx(1.0)
+    assert int(torch.argmax(likelihoods)) == 2
+
+
+def test_the_switching_filter_is_the_hidden_markov_update(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(switch_probability=0.2))
+    certain = torch.tensor([1.0, 0.0, 0.0, 0.0])
+    # No evidence (uniform likelihoods): the belief relaxes towards uniform by p.
+    torch.testing.assert_close(
+        adapter.filtered(torch.full((4,), 0.25), certain), torch.tensor([0.85, 0.05, 0.05, 0.05])
+    )
+    likelihoods = torch.tensor([0.1, 0.6, 0.2, 0.1])
+    predicted = torch.tensor([0.85, 0.05, 0.05, 0.05])
+    expected = predicted * likelihoods / (predicted * likelihoods).sum()
+    torch.testing.assert_close(adapter.filtered(likelihoods, certain), expected)
+    # A window no condition explains at all leaves the likelihoods, never nan.
+    torch.testing.assert_close(adapter.filtered(torch.zeros(4), certain), torch.zeros(4))
+
+
+def test_adapt_filters_the_likelihoods_with_the_belief_it_is_given(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(switch_probability=0.05))
+    window = task_arrays(THETAS[3], 5, 91)
+    belief = torch.tensor([0.97, 0.01, 0.01, 0.01])
+    result = adapter.adapt(*window, belief=belief)
+    expected = adapter.filtered(adapter.likelihoods(result.losses), belief)
+    torch.testing.assert_close(result.likelihoods, expected)
+    assert not torch.allclose(result.likelihoods, adapter.adapt(*window).likelihoods)
+
+
+def test_the_conditions_are_scored_on_the_score_window_and_adapted_on_the_last_k(meta_model):
+    old = task_arrays(THETAS[0], 20, 101)
+    recent = task_arrays(THETAS[3], 5, 102)
+    history = [np.concatenate([a, b]) for a, b in zip(old, recent, strict=True)]
+    longer = MetaAdapter(meta_model, AdaptationConfig(window=5, score_window=25))
+    result = longer.adapt(*history)
+    scored_on_25 = MetaAdapter(meta_model, AdaptationConfig(window=25)).condition_losses(*history)
+    torch.testing.assert_close(result.losses, scored_on_25)
+    assert result.condition_index == int(torch.argmin(scored_on_25))
+    assert result.condition_index != 3  # what the last five rows alone pick
+    assert result.transitions == 5
+
+
+def test_latents_stored_in_double_are_used_in_single_precision(meta_model):
+    double = MetaModel(meta_model.model, meta_model.latents.double(), meta_model.condition_names)
+    window = task_arrays(THETAS[1], 5, 111)
+    result = MetaAdapter(double).adapt(*window)
+    reference = MetaAdapter(meta_model).adapt(*window)
+    assert result.latent.dtype == torch.float32
+    torch.testing.assert_close(result.losses, reference.losses)
+
+
+def test_latent_only_adaptation_hands_back_theta_star_itself_not_a_copy(meta_model):
+    adapter = MetaAdapter(meta_model, AdaptationConfig(adapt_weights=False))
+    result = adapter.adapt(*task_arrays(THETAS[0], 5, 121))
+    for name, parameter in meta_model.model.named_parameters():
+        assert result.parameters[name].data_ptr() == parameter.data_ptr(), name
