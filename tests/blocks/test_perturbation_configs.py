@@ -58,6 +58,7 @@ from drake_metaloco.blocks.schedule import ConfigError
             r"^push force_N must have 3 components, got \[1.0, 2.0\]$",
         ),
         (PushConfig(duration_s=0.0), "^push duration_s must be positive, got 0.0$"),
+        (PushConfig(duration_s=math.nan), "^push duration_s must be finite"),
         (PushConfig(start_s=-0.1), "^push start_s must be finite"),
         (
             PushConfig(force_N=[0.0, 101.0, 0.0]),

@@ -83,7 +83,8 @@ def test_on_the_a1_the_perturbations_act_on_its_own_joints_and_bodies():
     angle = a1.joint_position_lower_limits()[index] + 0.02  # below the SpotMicro's limit
     text = (
         f"motor_faults: [{{joint: front_right_knee, angle_rad: {angle}}}]\n"
-        "amputations: [{leg: rear_left, start_s: 0.1}]"
+        "amputations: [{leg: rear_left, start_s: 0.1}]\n"
+        "pushes: [{start_s: 0.1, duration_s: 0.1, force_N: [0.0, 20.0, 0.0]}]"
     )
     controller = make_controller("stand", robot=a1)
     runner = EpisodeRunner(MakeScenarioDiagram(load_scenario("a1", text=text), controller))
@@ -96,6 +97,9 @@ def test_on_the_a1_the_perturbations_act_on_its_own_joints_and_bodies():
         .Eval(systems.scene_graph.GetMyContextFromRoot(context))
         .inspector()
     )
+    push = systems.diagram.GetSubsystemByName("push")
+    (applied,) = push.get_output_port().Eval(push.GetMyContextFromRoot(context))
+    assert applied.body_index == systems.plant.GetBodyByName(a1.base_body).index()
     for body in a1.leg("rear_left").lower_leg_bodies:
         frame = systems.plant.GetBodyFrameIdOrThrow(systems.plant.GetBodyByName(body).index())
         assert inspector.NumGeometriesForFrameWithRole(frame, Role.kProximity) == 0, body
@@ -160,12 +164,15 @@ def test_a_diagram_built_by_hand_gets_the_spotmicro_s_blocks_by_default():
 
 @pytest.mark.parametrize("leg", ["front_left", "rear_right"])
 def test_after_a_lost_leg_every_remaining_contact_gets_the_scheduled_friction(build, leg):
-    text = f"amputations: [{{leg: {leg}, start_s: 0.0}}]\nfriction: {{values: [0.3]}}"
+    text = (
+        f"amputations: [{{leg: {leg}, start_s: 0.0}}]\n"
+        "friction: {times_s: [0.0, 0.04], values: [0.8, 0.3]}"  # changes after the loss
+    )
     runner = build("default", "stand", text=text)
     seen = {}
 
     def record(step, root_context):
         seen[step] = friction_in_force(runner.systems.scene_graph, root_context)
 
-    runner.run(duration_s=0.04, step_callback=record)
-    assert seen[1] == pytest.approx([0.3] * len(seen[1]))
+    runner.run(duration_s=0.06, step_callback=record)
+    assert seen[2] == pytest.approx([0.3] * len(seen[2]))
