@@ -92,15 +92,7 @@ def MakeScenarioDiagram(
     observation = builder.AddNamedSystem("observation", ObservationSystem(plant, robot))
     builder.Connect(plant.get_state_output_port(), observation.get_input_port())
 
-    kp, kd = robot.pd_gains()
-    joint_pd = builder.AddNamedSystem(
-        "joint_pd", JointPdController(kp, kd, robot.joint_effort_limits())
-    )
-    selector = builder.AddNamedSystem("joint_state", MatrixGain(joint_state_selector(plant, robot)))
-    builder.Connect(plant.get_state_output_port(), selector.get_input_port())
-    builder.Connect(selector.get_output_port(), joint_pd.GetInputPort("estimated_state"))
-    builder.Connect(joint_pd.GetOutputPort("control"), plant.get_actuation_input_port())
-
+    joint_pd = _AddJointPd(builder, plant, robot)
     command = AddVelocityCommand(builder, scenario.command)
     builder.AddNamedSystem("controller", controller)
     builder.Connect(observation.get_output_port(), controller.GetInputPort("observation"))
@@ -127,15 +119,7 @@ def MakeScenarioDiagram(
         builder.ExportInput(controller.GetInputPort("action"), "action")
         builder.ExportOutput(observation.get_output_port(), "observation")
 
-    visualizer = None
-    if meshcat is not None:
-        visualizer = MeshcatVisualizer.AddToBuilder(
-            builder,
-            scene_graph,
-            meshcat,
-            MeshcatVisualizerParams(publish_period=1.0 / REPLAY_FRAMES_PER_SECOND),
-        )
-        AddGroundLines(meshcat)
+    visualizer = _AddVisualizer(builder, scene_graph, meshcat) if meshcat is not None else None
     diagram = builder.Build()
     diagram.set_name(name)
     return ScenarioDiagram(
@@ -150,6 +134,33 @@ def MakeScenarioDiagram(
         visualizer=visualizer,
         meshcat=meshcat,
     )
+
+
+def _AddJointPd(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotDescription) -> System:
+    """The 250 Hz joint PD on the robot's joint state, driving the plant's actuation."""
+    kp, kd = robot.pd_gains()
+    joint_pd = builder.AddNamedSystem(
+        "joint_pd", JointPdController(kp, kd, robot.joint_effort_limits())
+    )
+    selector = builder.AddNamedSystem("joint_state", MatrixGain(joint_state_selector(plant, robot)))
+    builder.Connect(plant.get_state_output_port(), selector.get_input_port())
+    builder.Connect(selector.get_output_port(), joint_pd.GetInputPort("estimated_state"))
+    builder.Connect(joint_pd.GetOutputPort("control"), plant.get_actuation_input_port())
+    return joint_pd
+
+
+def _AddVisualizer(
+    builder: DiagramBuilder, scene_graph: SceneGraph, meshcat: Meshcat
+) -> MeshcatVisualizer:
+    """A Meshcat visualizer at the replay's frame rate, and the ground's lines."""
+    visualizer = MeshcatVisualizer.AddToBuilder(
+        builder,
+        scene_graph,
+        meshcat,
+        MeshcatVisualizerParams(publish_period=1.0 / REPLAY_FRAMES_PER_SECOND),
+    )
+    AddGroundLines(meshcat)
+    return visualizer
 
 
 #: The replay's ground markings: lines every GROUND_LINE_SPACING_M over this area (m), so
