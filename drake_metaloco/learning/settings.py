@@ -11,11 +11,25 @@ import json
 import math
 import types
 import typing
+from pathlib import Path
 from typing import Any
 
 
 class RecipeError(ValueError):
     """A recipe file or override that cannot be read, or names an unknown setting."""
+
+
+def read_text_file(
+    path: Path, label: str, text_format: str, error: type[ValueError] = ValueError
+) -> str:
+    """The text of the settings file `path`; one that cannot be read or is not UTF-8 text
+    raises `error`, calling the file `label` and naming `text_format` (JSON, YAML)."""
+    try:
+        return Path(path).read_text()
+    except OSError as problem:
+        raise error(f"cannot read {label}: {problem.strerror or problem}") from None
+    except UnicodeDecodeError:
+        raise error(f"{label} is not a text file ({text_format} in UTF-8)") from None
 
 
 def check_fields(schema: type, values: dict[str, Any], where: str = "recipe") -> None:

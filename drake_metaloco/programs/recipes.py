@@ -23,6 +23,7 @@ from drake_metaloco.learning.settings import (  # noqa: F401 (the programs' one 
     check_fields,
     check_range,
     check_types,
+    read_text_file,
 )
 from drake_metaloco.programs.cli import ProgramParser
 
@@ -57,12 +58,9 @@ def read_recipe_file(path: Path | None) -> dict[str, Any]:
     """The mapping a recipe file holds ({} for no file)."""
     if path is None:
         return {}
+    text = read_text_file(path, f"recipe {path}", "YAML", RecipeError)
     try:
-        values = yaml.safe_load(Path(path).read_text())
-    except OSError as error:
-        raise RecipeError(f"cannot read recipe {path}: {error.strerror}") from None
-    except UnicodeDecodeError:
-        raise RecipeError(f"recipe {path} is not a text file (YAML in UTF-8)") from None
+        values = yaml.safe_load(text)
     except yaml.YAMLError as error:
         raise RecipeError(f"recipe {path} is not valid YAML: {error}") from None
     if values is None:

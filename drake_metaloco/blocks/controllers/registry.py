@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from drake_metaloco import robot
+from drake_metaloco.learning.settings import read_text_file
 from drake_metaloco.robots import DEFAULT_ROBOT, RobotDescription
 
 
@@ -52,14 +53,10 @@ def read_model_settings(path: Path, required: tuple[str, ...]) -> dict[str, Any]
     its `required` fields. A missing file is an error, not the defaults: they are another
     planner than the model was trained with (a ValueError naming the file, as for any
     unreadable, non-JSON or incomplete one)."""
+    if not path.exists():
+        raise ValueError(f"{path} is missing (the model's planner and settings)")
     try:
-        values = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path} is missing (the model's planner and settings)") from None
-    except OSError as error:
-        raise ValueError(f"cannot read {path}: {error.strerror or error}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"{path} is not a text file (JSON in UTF-8)") from None
+        values = json.loads(read_text_file(path, str(path), "JSON"))
     except json.JSONDecodeError as error:
         raise ValueError(f"{path} is not valid JSON: {error}") from None
     if not isinstance(values, dict):
