@@ -8,6 +8,7 @@
 - ``meta``: Reptile with one latent per condition (``reptile``, Algorithm 3), its tasks
   and inner optimiser, and the online adaptation from the last K transitions
   (``adaptation``, Algorithm 4);
+- ``control_rate``: the 50 Hz control period every block and the planner step on;
 - ``dataset``: transitions stored per episode with a held-out split by episode;
 - ``mirror``: the left-right mirror image of a transition.
 """

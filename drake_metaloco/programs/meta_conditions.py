@@ -16,9 +16,9 @@ from drake_metaloco.blocks.controllers.mpc import (
 from drake_metaloco.blocks.controllers.registry import model_robot, read_model_settings
 from drake_metaloco.blocks.observation import action_mirror, observation_mirror
 from drake_metaloco.blocks.perturbations.amputation import random_loss_step
+from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
 from drake_metaloco.learning.dataset import TransitionArrays, TransitionDataset
 from drake_metaloco.learning.mirror import mirror_dataset, with_mirror_images
-from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
 from drake_metaloco.programs.train import DATASET_FILE, LOG_FILE
 from drake_metaloco.programs.train_recipe import TrainingConfig
 from drake_metaloco.robots import RobotDescription, robot_description

@@ -29,7 +29,7 @@ from drake_metaloco.blocks.controllers import (
 )
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner, episode_metrics
-from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
+from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
 from drake_metaloco.programs.artifacts import (
     OutputError,
     atomic_write_text,

@@ -6,7 +6,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
 from drake_metaloco.blocks.observation import observation_names
-from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, HISTORY_LENGTH
+from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
+from drake_metaloco.learning.planning.sampling import HISTORY_LENGTH
 from drake_metaloco.robots import RobotDescription, robot_description
 
 

@@ -11,7 +11,7 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
 
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
-from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
+from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
 from drake_metaloco.robots import RobotDescription, robot_description
 
 # Mass left on the amputated lower leg: small enough not to matter, large enough

@@ -13,7 +13,7 @@ from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
 
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
-from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S
+from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
 from drake_metaloco.robots import RobotDescription, robot_description
 
 # A push of more than 100 N (4.4 times the robot's 22.8 N weight; the paper's pushes are

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
 from drake_metaloco.learning.planning import make_planner
 from drake_metaloco.learning.planning.options import (
     DEFAULT_PLANNER,
@@ -24,7 +25,7 @@ from drake_metaloco.learning.planning.options import (
 )
 from drake_metaloco.learning.planning.planners import Planner
 from drake_metaloco.learning.planning.reward import StateIndices, WalkingReward
-from drake_metaloco.learning.planning.sampling import CONTROL_PERIOD_S, ConstrainedActionSampler
+from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
 from drake_metaloco.learning.settings import check_fields, check_range, check_types
 
 #: The joint counts settings are checked against unless the caller gives its robot's

@@ -45,10 +45,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
+
 ArrayLike = float | Sequence[float] | np.ndarray | Tensor
 
-#: The paper's control period: one action every 1/50 s.
-CONTROL_PERIOD_S = 0.02
 #: Actions a sample is drawn from: the last three give its velocity, acceleration and jerk.
 HISTORY_LENGTH = 3
 
