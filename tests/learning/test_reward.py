@@ -98,3 +98,43 @@ def test_weights_are_configurable_and_validated():
         only_velocity.roll_weight = 2.0  # type: ignore[misc]
     with pytest.raises(ValueError, match="entries"):
         WalkingReward(INDICES)(torch.zeros(5, 10), 0.5)
+
+
+def test_indices_are_found_by_name_in_any_layout():
+    shuffled = ("yaw", "height", "x", "pitch", "forward_velocity", "roll")
+    assert StateIndices.from_names(shuffled) == StateIndices(
+        forward_velocity=4, height=1, roll=5, pitch=3, yaw=0
+    )
+    assert StateIndices.from_names(STATE_NAMES) == INDICES
+    with pytest.raises(ValueError, match=r"^the state layout has no height, yaw$"):
+        StateIndices.from_names(("forward_velocity", "roll", "pitch"))
+
+
+def test_a_tilt_of_exactly_the_limit_is_upright():
+    states = upright_state().expand(3, -1).clone()
+    states[0, INDICES.roll] = math.pi / 4
+    states[1, INDICES.pitch] = -math.pi / 4
+    states[2, INDICES.pitch] = math.pi / 4 + 1e-4
+    assert fallen(states, INDICES).tolist() == [False, False, True]
+    _, upright = WalkingReward(INDICES).reward_and_upright(states, 0.5)
+    assert upright.tolist() == [True, True, False]
+
+
+def test_the_fall_test_uses_the_rewards_own_tilt():
+    state = upright_state()
+    state[INDICES.roll] = 0.4
+    assert bool(WalkingReward(INDICES, fall_tilt=0.3).fallen(state))
+    assert not bool(WalkingReward(INDICES).fallen(state))
+
+
+def test_states_one_entry_short_are_refused_by_count():
+    with pytest.raises(ValueError, match=r"^states have 33 entries; the indices need 34$"):
+        WalkingReward(INDICES)(torch.zeros(2, 33), 0.5)
+
+
+def test_float32_and_float64_states_each_get_their_own_constants():
+    reward = WalkingReward(INDICES)
+    single = reward(upright_state(0.4), 0.5)
+    double = reward(upright_state(0.4).double(), 0.5)
+    assert single.dtype == torch.float32 and double.dtype == torch.float64
+    assert float(double) == pytest.approx(float(single), rel=1e-6)
