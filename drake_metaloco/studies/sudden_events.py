@@ -86,6 +86,9 @@ def _push_report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
 #: step, chosen on seeds 17000-17009: front right 9 of 10 against 6 with the shipped
 #: 100 × 1 and 5 with 200 × 1; rear left 10 of 10).
 TOLD_PLANNER = "?population=200&iterations=2"
+#: The same at horizon 15 (6 000 rows): chosen on seeds 50-59 (`late_leg_loss_time_s`),
+#: front right 9 of 10 against 8 at horizon 20 and 7 at horizon 10; rear left 10 of 10.
+TOLD_PLANNER_H15 = f"{TOLD_PLANNER}&horizon=15"
 TOLD_ROWS = tuple(
     row
     for leg, side in (("front_right", "front right"), ("rear_left", "rear left"))
@@ -95,6 +98,11 @@ TOLD_ROWS = tuple(
         (
             f"told expert trained longer, {side}, iCEM 200 × 2",
             f"expert:leg_loss_{leg}_long{TOLD_PLANNER}",
+            (leg,),
+        ),
+        (
+            f"told expert trained longer, {side}, iCEM 200 × 2 × H 15",
+            f"expert:leg_loss_{leg}_long{TOLD_PLANNER_H15}",
             (leg,),
         ),
     )

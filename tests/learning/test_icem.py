@@ -399,3 +399,13 @@ def test_the_defaults_the_shipped_experts_plan_with_are_the_icem_papers():
     assert planner.populations == [100, 80, 64]
     assert planner.std_floor == 0.05 and not planner.return_mean_elites
     assert ICEMPlanner(_position_model, VELOCITY_ONLY, toy_sampler(12)).populations == [100, 80, 64]
+
+
+def test_colored_noise_of_one_step_is_white_and_bad_shapes_are_refused():
+    single = colored_noise(2.0, (20000, 1), generator=torch.Generator().manual_seed(0))
+    assert single.shape == (20000, 1)
+    assert float(single.var()) == pytest.approx(1.0, abs=0.05)
+    with pytest.raises(ValueError, match=r"^the last axis must have at least one entry$"):
+        colored_noise(2.0, (3, 0))
+    with pytest.raises(ValueError, match=r"^beta must be non-negative, got -1.0$"):
+        colored_noise(-1.0, (3, 4))
