@@ -409,3 +409,15 @@ def test_colored_noise_of_one_step_is_white_and_bad_shapes_are_refused():
         colored_noise(2.0, (3, 0))
     with pytest.raises(ValueError, match=r"^beta must be non-negative, got -1.0$"):
         colored_noise(-1.0, (3, 4))
+
+
+@pytest.mark.parametrize("length", [9, 10, 15])
+@pytest.mark.parametrize("beta", [0.0, 2.0])
+def test_colored_noise_has_unit_variance_at_every_step_of_short_odd_and_even_sequences(
+    beta, length
+):
+    # The horizons iCEM plans over: the mean (and, for an even length, the Nyquist) term is
+    # real, and the normalisation counts each term once or twice accordingly.
+    noise = colored_noise(beta, (40000, length), generator=torch.Generator().manual_seed(1))
+    per_step = noise.var(dim=0)
+    assert torch.allclose(per_step, torch.ones(length), atol=0.04), per_step
