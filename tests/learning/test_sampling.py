@@ -226,3 +226,39 @@ def test_a_binding_jerk_limit_is_reported_and_the_box_still_holds():
     violations = limit_violations(sampler, history, sequences)
     assert violations["box"] <= 0.0
     assert violations["velocity"] <= POSITION_TOLERANCE
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"upper": [0.5, 0.5]}, "upper must have shape (3,), got (2,)"),
+        ({"lower": [[0.0, 0.0, 0.0]]}, "lower must have shape (action_dim,), got (1, 3)"),
+        ({"max_velocity": [1.0, 1.0]}, "max_velocity must have shape (3,), got (2,)"),
+        ({"max_acceleration": [1.0]}, "max_acceleration must have shape (3,), got (1,)"),
+        ({"max_jerk": [1.0] * 4}, "max_jerk must have shape (3,), got (4,)"),
+        ({"max_velocity": [1.0, float("nan"), 1.0]}, "max_velocity must be finite"),
+        ({"dt": 0.0}, "dt must be positive, got 0.0"),
+        ({"lower": [0.0, 0.6, 0.0]}, "lower must be <= upper in every dimension"),
+    ],
+)
+def test_the_sampler_refuses_bad_limits_by_name(options, message):
+    arguments = {"lower": [-0.5] * 3, "upper": [0.5] * 3} | options
+    lower, upper = arguments.pop("lower"), arguments.pop("upper")
+    with pytest.raises(ValueError) as refused:
+        ConstrainedActionSampler(np.asarray(lower), np.asarray(upper), **arguments)
+    assert str(refused.value) == message
+
+
+def test_a_binding_jerk_limit_holds_for_almost_every_sampled_step():
+    dt, jerk = 0.02, 2000.0  # jerk * dt = 40 < 2 * 80: the jerk limit binds
+    # A box far wider than 12 steps can cross: no wall forces a jerk beyond the limit.
+    sampler = ConstrainedActionSampler(np.full(3, -5.0), np.full(3, 5.0), max_jerk=jerk)
+    assert sampler.jerk_can_bind
+    history = torch.zeros(3, 3)
+    sequences = sampler.sample(history, 200, 12, torch.Generator().manual_seed(0))
+    path = torch.cat((history.expand(200, -1, -1), sequences), dim=1)
+    third = (torch.diff(path, n=3, dim=1) / dt**3).abs()
+    # Feasibility wins where braking needs more (`jerk_can_bind`): a few steps in a
+    # hundred; without the limit more than half of them would exceed it.
+    assert float((third > 1.01 * jerk).float().mean()) < 0.03
+    assert float(third.max()) > 0.5 * jerk  # the limit is reached, not just obeyed
