@@ -20,6 +20,7 @@ nav:
   - The design: design.md
   - The robot: robot.md
   - Benchmarks: benchmarks.md
+  - Mutation testing: mutation-testing.md
   - API reference: api.md
 # The study reports and plots are included from results/ (docs/results links to it), so a
 # figure has one source: the report a study wrote.
@@ -29,6 +30,7 @@ exclude_docs: |
   results/**/*.npz
   results/**/series/
   results/**/report.md
+  results/**/before.md
 not_in_nav: |
   results/
 markdown_extensions:

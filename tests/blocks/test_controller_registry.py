@@ -144,10 +144,11 @@ def test_the_random_controller_is_constrained_by_default_and_keeps_to_its_box():
     from drake_metaloco.robots import robot_description
 
     nominal = robot_description().nominal_joint_positions()
-    actions = _random_actions(RandomController(action_half_range=(0.05, 0.05, 0.05)), 30)
-    assert np.all(np.abs(actions - nominal) <= 0.05 + 1e-6)
-    steps = np.abs(np.diff(actions, axis=0))
-    assert steps.max() <= 8.0 * 0.02 + 1e-6  # the servo's 8 rad/s
+    boxed = _random_actions(RandomController(action_half_range=(0.05, 0.05, 0.05)), 30)
+    assert np.all(np.abs(boxed - nominal) <= 0.05 + 1e-6)
+    assert np.abs(boxed - nominal).max() > 0.04  # the box, not a narrower one
+    steps = np.abs(np.diff(_random_actions(RandomController(), 30), axis=0))
+    assert steps.max() <= 8.0 * 0.02 + 1e-6  # the servo's 8 rad/s, in the default box
     wild = _random_actions(RandomController(constrained=False), 30)
     assert np.abs(np.diff(wild, axis=0)).max() > 8.0 * 0.02
 
