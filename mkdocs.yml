@@ -31,6 +31,7 @@ exclude_docs: |
   results/**/series/
   results/**/report.md
   results/**/before.md
+  results/**/survivors.md
 not_in_nav: |
   results/
 markdown_extensions:

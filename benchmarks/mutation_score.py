@@ -11,7 +11,7 @@ failed, timed out or crashed), survived, with no test reaching them, not yet run
 score (killed over those run) and the seconds the tests of its mutants took.
 `--survivors` lists each survivor's name (`mutmut show NAME` gives its diff); `--out`
 writes the table to DIR/report.md (results/mutation_testing, which docs/mutation-testing.md
-includes) with the commit it was measured on.
+includes) and each survivor's name to DIR/survivors.md, with the commit it was measured on.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def file_results(mutants: Path) -> dict[str, dict]:
 
 def row(name: str, counts: Counter, seconds: float) -> str:
     run = sum(counts.values()) - counts["not run"]
-    score = f"{100 * counts['killed'] / run:.0f} %" if run else "-"
+    score = f"{100 * counts['killed'] / run:.1f} %" if run else "-"
     return (
         f"| {name} | {sum(counts.values())} | {counts['killed']} | {counts['survived']} | "
         f"{counts['no tests']} | {counts['not run']} | {score} | {seconds:.0f} |"
@@ -123,6 +123,12 @@ def main(argv: list[str] | None = None) -> int:
             "",
         ]
         atomic_write_text(args.out / "report.md", "\n".join(header + lines) + "\n")
+        survivors = [f"# Survivors on commit `{commit or 'unknown'}` (`mutmut show NAME`)", ""]
+        for path, result in results.items():
+            if result["survivors"]:
+                survivors += ["", f"## {path}", ""]
+                survivors += [f"- `{name}`" for name in result["survivors"]]
+        atomic_write_text(args.out / "survivors.md", "\n".join(survivors) + "\n")
     return 0
 
 
