@@ -59,10 +59,14 @@ AMPUTATION_ROWS = (
 #: The SpotMicro's legs from the paper's missing one, the front right, round the body
 #: counter-clockwise seen from above: the columns of the any-leg tables.
 LEGS = robot_description().legs_counterclockwise_from("front_right")
+#: The loss detector feeding the experts told of each leg's loss (mirrored for the other two).
+ANY_LEG_CONTROLLER = "any_leg"
+ANY_LEG_LABEL = "loss detector + told experts"
 ANY_LEG_ROWS = (
     ("stand", "stand"),
     ("default expert", DEFAULT_EXPERT),
     ("meta-trained, three legs", META_THREE_LEGS),
+    (ANY_LEG_LABEL, ANY_LEG_CONTROLLER),
 )
 
 
@@ -178,7 +182,8 @@ def leg_loss_report(
         "distance in 10 s",
         "before the loss",
         "after the loss",
-        "most likely condition 0.5–1.5 s after the loss",
+        "recognised as: most likely condition 0.5–1.5 s after the loss, or the leg the "
+        "detector found (and when)",
     )
     summary: dict[str, Any] = {}
     for label in labels:
@@ -200,6 +205,13 @@ def leg_loss_report(
                 "detected_as": {name: chosen.count(name) for name in sorted(set(chosen))},
             }
             detected = ", ".join(f"{name} ×{count}" for name, count in entry["detected_as"].items())
+            found = _found_by_detector(cell, loss_time)
+            if found:
+                entry |= found
+                delay = found["detection_delay_mean_s"]
+                detected = ", ".join(
+                    f"{name} ×{count}" for name, count in found["found_lost"].items()
+                ) + ("" if delay is None else f" ({delay:.2f} s after the loss)")
             lines.append(
                 f"| {label} | {column} | {format_success(entry)} | {format_distance(entry)} | "
                 f"{mean_std(before)[0]:.2f} m | {mean_std(after)[0]:.2f} m | {detected} |"
@@ -213,7 +225,10 @@ def leg_loss_report(
     return "\n".join(lines), summary
 
 
-LEG_LOSS_ROWS = ((LEG_LOSS_LABEL, META_THREE_LEGS, LEGS),)
+LEG_LOSS_ROWS = (
+    (LEG_LOSS_LABEL, META_THREE_LEGS, LEGS),
+    (ANY_LEG_LABEL, ANY_LEG_CONTROLLER, LEGS),
+)
 
 
 def leg_loss_study(
@@ -238,6 +253,23 @@ def leg_loss_study(
             times_text=times_text,
         ),
     )
+
+
+def _found_by_detector(cell: Rows, loss_time: LossTime) -> dict[str, Any]:
+    """Which leg a loss detector found in the cell's episodes and how long after the loss
+    (mean), or {} for a controller without one."""
+    if not any("lost_leg_detected" in row for row in cell):
+        return {}
+    names = [str(row.get("lost_leg_detected") or "none") for row in cell]
+    delays = [
+        float(row["lost_leg_detected_at_s"]) - loss_time(int(row["seed"]))
+        for row in cell
+        if row.get("lost_leg_detected_at_s") not in (None, "")
+    ]
+    return {
+        "found_lost": {name: names.count(name) for name in sorted(set(names))},
+        "detection_delay_mean_s": float(np.mean(delays)) if delays else None,
+    }
 
 
 def _around_the_loss(

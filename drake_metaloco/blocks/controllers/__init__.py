@@ -14,6 +14,8 @@ from drake_metaloco.learning.settings import RecipeError, split_options, typed_o
 from drake_metaloco.robots import RobotDescription, robot_description
 
 SIMPLE_CONTROLLERS = ("stand", "random", "random_unconstrained")
+#: The loss detector and the told experts (`blocks.controllers.any_leg`).
+ANY_LEG = "any_leg"
 LEARNED_PREFIXES = ("expert:", "meta:")
 DEFAULT_CONTROLLER = "expert:default"
 
@@ -45,6 +47,7 @@ def controller_choices() -> str:
             *SIMPLE_CONTROLLERS,
             "expert:NAME|PATH[?PLANNER_OPTION=VALUE&...]",
             "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...]",
+            f"{ANY_LEG}[?four_legged=LEG&PLANNER_OPTION=VALUE&...]",
         ]
     )
 
@@ -67,6 +70,10 @@ def make_controller(
         return _make_expert(spec.removeprefix("expert:"), device=device, robot=robot)
     if spec.startswith("meta:"):
         return _make_meta(spec.removeprefix("meta:"), device=device, robot=robot)
+    if spec == ANY_LEG or spec.startswith(f"{ANY_LEG}?"):
+        return _make_any_leg(
+            spec.removeprefix(ANY_LEG).removeprefix("?"), device=device, robot=robot
+        )
     raise ControllerError(f"unknown controller {spec!r}; valid controllers: {controller_choices()}")
 
 
@@ -97,6 +104,43 @@ def _make_expert(spec: str, *, device: str, robot: RobotDescription) -> System:
     return _load_learned(
         name_or_path, "expert", EXPERT_MODEL_FILE, resolve_expert, shipped_experts, build
     )
+
+
+def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System:
+    """The shipped told experts behind the loss detector, with `?four_legged=LEG` (whose
+    four-legged gait walks before a loss) and planner options over theirs (default
+    `ANY_LEG_PLANNER`), e.g. `any_leg?four_legged=rear_left&horizon=20`; the told experts
+    are the SpotMicro's (another robot gets an error saying so)."""
+    from drake_metaloco.blocks.controllers.any_leg import (
+        ANY_LEG_EXPERTS,
+        ANY_LEG_FOUR_LEGGED,
+        ANY_LEG_PLANNER,
+        LegLossController,
+    )
+    from drake_metaloco.blocks.controllers.mpc import load_expert, resolve_expert
+
+    chosen, rest = split_options(query, ("four_legged",))
+    planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
+    if rest:
+        raise ControllerError(
+            f"bad {ANY_LEG} option {rest[0]!r}; options are KEY=VALUE with KEY four_legged "
+            f"or one of {', '.join(PLANNER_OPTION_NAMES)}"
+        )
+    four_legged = str(chosen.get("four_legged", ANY_LEG_FOUR_LEGGED))
+    if four_legged not in ANY_LEG_EXPERTS:
+        raise ControllerError(
+            f"{ANY_LEG} four_legged must be one of {', '.join(ANY_LEG_EXPERTS)}, got "
+            f"{four_legged!r}"
+        )
+    experts = {}
+    try:
+        for leg, name in ANY_LEG_EXPERTS.items():
+            model, config = load_expert(resolve_expert(name), device=device, robot=robot)
+            overrides = ANY_LEG_PLANNER | planner_overrides
+            experts[leg] = (model, with_planner_overrides(config, overrides))
+        return LegLossController(experts, four_legged=four_legged, device=device, robot=robot)
+    except (ValueError, TypeError, FileNotFoundError) as error:
+        raise ControllerError(f"cannot build {ANY_LEG}: {error}") from None
 
 
 def _make_meta(spec: str, *, device: str, robot: RobotDescription) -> System:

@@ -1,0 +1,258 @@
+"""The any-leg controller: a loss detector and the experts told of each leg's loss.
+
+The meta controller must first recognise a loss from transitions (0.08–0.34 s), and the
+robot falls within 0.3 s. Here the plant's own cue (`LegLossDetector`) flags the leg one
+control step after the loss, and the expert trained on losing that leg plans from then
+on, in its three-legged box. Two legs have experts of their own (front right, rear
+left); the other two use the mirror image of their mirror leg's: observation, action
+history and warm start mirrored in, the action mirrored out.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, State
+
+from drake_metaloco.blocks.controllers.base import JointTargetController
+from drake_metaloco.blocks.leg_loss_detector import LegLossDetector, LegLossDetectorConfig
+from drake_metaloco.blocks.observation import action_mirror, observation_mirror, reward_indices
+from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
+from drake_metaloco.learning.models.forward_model import ForwardModel
+from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
+from drake_metaloco.learning.planning.planners import Planner
+from drake_metaloco.robots import RobotDescription, mirrored_name, robot_description
+
+#: The shipped told experts the `any_leg` controller is made of, by the leg each lost.
+ANY_LEG_EXPERTS = {
+    "front_right": "leg_loss_front_right_long",
+    "rear_left": "leg_loss_rear_left_long",
+}
+#: Whose four-legged gait it walks before a loss.
+ANY_LEG_FOUR_LEGGED = "front_right"
+#: The told experts' planner (`studies.sudden_events.TOLD_PLANNER_H15`): iCEM 200 × 2 × H 15.
+ANY_LEG_PLANNER = {"population": 200, "iterations": 2, "horizon": 15}
+
+
+@dataclasses.dataclass(frozen=True)
+class _Member:
+    """Where the controller plans: an expert's planner, maybe in the mirror image."""
+
+    expert: str  # the leg whose told expert plans
+    planner: Planner
+    mirrored: bool
+
+
+class LegLossMpc(JointTargetController):
+    """Plans with the told expert of the leg the `lost_legs` input names (the first one
+    flagged), in its box around the stance after the loss; before any loss, with the
+    four-legged expert in its nominal box.
+
+    The warm start and the frame it was planned in are abstract state in the Context:
+    a switch into or out of a mirror image mirrors the warm start too.
+
+    .. pydrake_system::
+
+        name: LegLossMpc
+        input_ports:
+        - observation
+        - commanded_forward_velocity
+        - lost_legs
+        output_ports:
+        - desired_joint_positions
+
+    Args:
+        experts: by the leg each was trained to lose, its forward model and MPC settings
+            (with `stance_after_loss`). Every other leg must have its mirror leg here.
+        four_legged: the leg whose expert walks before any loss.
+        device: where the planners run.
+        robot: the robot it controls (default: SpotMicro).
+    """
+
+    def __init__(
+        self,
+        experts: Mapping[str, tuple[ForwardModel, MpcConfig]],
+        *,
+        four_legged: str,
+        device: str | torch.device = "cpu",
+        robot: RobotDescription | None = None,
+    ) -> None:
+        super().__init__(robot=robot)
+        robot = self.robot
+        _check_experts(experts, four_legged, robot)
+        self._device = torch.device(device)
+        self._observation_mirror = observation_mirror(robot)
+        self._action_mirror = action_mirror(robot)
+
+        def planner(model: ForwardModel, config: MpcConfig, center) -> Planner:
+            return make_mpc_planner(
+                model.to(self._device).eval(),
+                config,
+                *robot.action_limits(config.action_half_range, center),
+                indices=reward_indices(robot),
+                device=self._device,
+            )
+
+        after_loss = {
+            leg: planner(model, config, config.stance_after_loss)
+            for leg, (model, config) in experts.items()
+        }
+        model, config = experts[four_legged]
+        self._four_legged = _Member(
+            four_legged, planner(model, config, config.nominal_joint_positions), False
+        )
+        self._members = []
+        for leg in robot.leg_names:
+            source = leg if leg in experts else mirrored_name(leg)
+            self._members.append(_Member(source, after_loss[source], source != leg))
+        self._configs = {leg: config for leg, (_, config) in experts.items()}
+        self._lost_legs_port = self.DeclareVectorInputPort("lost_legs", len(robot.leg_names))
+        # (warm start, planned in the mirror image) and the step times.
+        self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make((None, False)))
+        self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
+
+    @property
+    def model_evaluations_per_step(self) -> int:
+        return max(member.planner.model_evaluations_per_step for member in self._members)
+
+    def member_for(self, lost_legs: np.ndarray) -> _Member:
+        """Who plans with these legs flagged lost: the first flagged leg's member."""
+        flagged = np.flatnonzero(np.asarray(lost_legs) > 0.5)
+        return self._members[flagged[0]] if len(flagged) else self._four_legged
+
+    def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
+        start = time.perf_counter()
+        member = self.member_for(self._lost_legs_port.Eval(context))
+        observation = np.asarray(self._observation_port.Eval(context))
+        if member.mirrored:
+            observation = self._observation_mirror(observation)
+            history = self._action_mirror(history)
+        warm_start, warm_mirrored = context.get_abstract_state(self._warm_start_index).get_value()
+        if warm_start is not None and warm_mirrored != member.mirrored:
+            warm_start = self._action_mirror(warm_start)
+        planner = member.planner
+        planner.generator.manual_seed(self.seed(context) * 1_000_003 + self.step_index(context))
+        planner.warm_start = warm_start
+        action = planner.plan(
+            torch.tensor(observation, dtype=torch.float32, device=self._device),
+            torch.tensor(history, dtype=torch.float32),
+            float(self._command_port.Eval(context)[0]),
+        )
+        action = action.cpu().double().numpy()
+        if member.mirrored:
+            action = self._action_mirror(action)
+        state.get_mutable_abstract_state(self._warm_start_index).set_value(
+            (planner.warm_start, member.mirrored)
+        )
+        step_times = context.get_abstract_state(self._step_times_index).get_value()
+        elapsed_ms = (time.perf_counter() - start) * 1e3
+        state.get_mutable_abstract_state(self._step_times_index).set_value(
+            [*step_times, elapsed_ms]
+        )
+        return action
+
+    def Diagnostics(self, context: Context) -> dict[str, Any]:
+        step_times = context.get_abstract_state(self._step_times_index).get_value()
+        return {
+            "mpc_step_ms_median": float(np.median(step_times)) if step_times else None,
+            "mpc_model_evaluations_per_step": self.model_evaluations_per_step,
+        }
+
+
+def _check_experts(
+    experts: Mapping[str, tuple[ForwardModel, MpcConfig]], four_legged: str, robot: RobotDescription
+) -> None:
+    """ValueError naming the problem unless every leg has its own expert or its mirror's,
+    each told of its loss, and the four-legged one is among them."""
+    for leg in experts:
+        robot.leg(leg)  # an unknown leg: a ValueError naming the valid ones
+    for leg, (_, config) in experts.items():
+        if config.stance_after_loss is None:
+            raise ValueError(f"the expert for {leg} has no stance_after_loss: not told of a loss")
+    uncovered = [
+        leg for leg in robot.leg_names if leg not in experts and mirrored_name(leg) not in experts
+    ]
+    if uncovered:
+        raise ValueError(
+            f"no expert for {', '.join(uncovered)} nor for its mirror leg; experts given: "
+            f"{', '.join(experts) or 'none'}"
+        )
+    if four_legged not in experts:
+        raise ValueError(
+            f"four_legged must be one of the experts' legs ({', '.join(experts)}), got "
+            f"{four_legged!r}"
+        )
+
+
+class LegLossController(Diagram):
+    """The `any_leg` controller: `LegLossDetector` feeding `LegLossMpc`.
+
+    .. pydrake_system::
+
+        name: LegLossController
+        input_ports:
+        - observation
+        - commanded_forward_velocity
+        output_ports:
+        - desired_joint_positions
+        - lost_legs
+
+    Args: as `LegLossMpc`, and the detector's thresholds.
+    """
+
+    def __init__(
+        self,
+        experts: Mapping[str, tuple[ForwardModel, MpcConfig]],
+        *,
+        four_legged: str = ANY_LEG_FOUR_LEGGED,
+        detector_config: LegLossDetectorConfig | None = None,
+        device: str | torch.device = "cpu",
+        robot: RobotDescription | None = None,
+    ) -> None:
+        super().__init__()
+        robot = robot if robot is not None else robot_description()
+        builder = DiagramBuilder()
+        self.detector = builder.AddNamedSystem(
+            "leg_loss_detector", LegLossDetector(detector_config, robot=robot)
+        )
+        self.mpc = builder.AddNamedSystem(
+            "mpc", LegLossMpc(experts, four_legged=four_legged, device=device, robot=robot)
+        )
+        builder.Connect(
+            self.detector.GetOutputPort("lost_legs"), self.mpc.GetInputPort("lost_legs")
+        )
+        builder.Connect(
+            self.mpc.GetOutputPort("desired_joint_positions"),
+            self.detector.GetInputPort("desired_joint_positions"),
+        )
+        builder.ExportInput(self.mpc.GetInputPort("observation"), "observation")
+        builder.ConnectInput("observation", self.detector.GetInputPort("observation"))
+        builder.ExportInput(
+            self.mpc.GetInputPort("commanded_forward_velocity"), "commanded_forward_velocity"
+        )
+        builder.ExportOutput(
+            self.mpc.GetOutputPort("desired_joint_positions"), "desired_joint_positions"
+        )
+        builder.ExportOutput(self.detector.GetOutputPort("lost_legs"), "lost_legs")
+        builder.BuildInto(self)
+        self.set_name("any_leg_controller")
+
+    @property
+    def robot(self) -> RobotDescription:
+        return self.mpc.robot
+
+    def Diagnostics(self, context: Context) -> dict[str, Any]:
+        """The MPC's figures and when the detector found a leg lost (None: never)."""
+        detected = self.detector.detected_at_step(self.GetSubsystemContext(self.detector, context))
+        found = {leg: step for leg, step in detected.items() if step is not None}
+        leg, step = min(found.items(), key=lambda item: item[1]) if found else (None, None)
+        return self.mpc.Diagnostics(self.GetSubsystemContext(self.mpc, context)) | {
+            "lost_leg_detected": leg,
+            "lost_leg_detected_at_s": None if step is None else step * CONTROL_PERIOD_S,
+        }
