@@ -16,30 +16,35 @@ from drake_metaloco.robots import RobotDescription, robot_description
 class LegLossDetectorConfig:
     """When a knee counts as stopped dead.
 
-    A working knee on a walking robot never stops between two control steps while its
-    target moves: over 24 000 knee-steps of healthy walks (default, slippery, a blocked
-    hip-pitch motor, three-legged gaits) it moved at least 8.5e-6 rad per step and turned
-    at at least 4.6e-4 rad/s. The knee of a lost lower leg is locked (the Amputation
-    block): it moves 0 rad at 0 rad/s. The thresholds sit two orders of magnitude below
-    the healthy minima. A robot standing still (its targets not moving) is never judged.
+    A working knee on a walking robot never stops while its target moves: over 24 000
+    knee-steps of healthy walks (default, slippery, a blocked hip-pitch motor, three-legged
+    gaits) it turned at at least 4.6e-4 rad/s and moved at least 8.5e-6 rad per step. The
+    knee of a lost lower leg is locked (the Amputation block): 0 rad/s from the loss on.
+    The thresholds sit well below the healthy minima. A robot standing still (its targets
+    not moving) is never judged.
     """
 
-    #: At most this far (rad) from one control step to the next, ...
-    still_position_rad: float = 1e-7
-    #: ... turning at most this fast (rad/s) now, ...
+    #: Turning at most this fast (rad/s) ...
     still_velocity_rad_s: float = 1e-5
-    #: ... while its target moved at least this far (rad) at the step before.
+    #: ... while its target moved at least this far (rad) at one of the last two steps.
     moved_target_rad: float = 5e-3
+    #: True: only once it has also not moved since the step before (at most
+    #: `still_position_rad`): one step later. On seeds 50-59 of `late_leg_loss_time_s` the
+    #: front-right told expert survived 9 of 10 losses found at once and 6 of 10 found a
+    #: step later, so the default judges on the velocity alone.
+    confirm_with_position: bool = False
+    still_position_rad: float = 1e-7
 
 
 class LegLossDetector(LeafSystem):
-    """Flags the leg whose lower part is gone, one control step after the loss.
+    """Flags the leg whose lower part is gone, at the control step of the loss.
 
-    Every control step it compares each knee with the step before: a knee that did not
-    move and does not turn although its target moved at the last step belongs to a leg
-    that has lost its lower part. The flag is latched: a leg once lost stays lost. The
-    output is computed from the observation now and the state of the step before, so a
-    controller reading it at the step after the loss acts on it at once.
+    A knee that does not turn although its target moved at one of the last two steps
+    (and, with `confirm_with_position`, has not moved since the step before) belongs to a
+    leg that has lost its lower part. The flag is latched: a leg once lost stays lost. The
+    output is computed from the observation now and the state of the steps before, so a
+    controller reading it at the step of the loss acts on it at once, whether its update
+    comes before this block's or after.
 
     .. pydrake_system::
 
@@ -75,9 +80,12 @@ class LegLossDetector(LeafSystem):
         self._knees = np.arange(legs) * per_leg + per_leg - 1
         self._knee_velocities = self._robot.num_joints + self._knees
         nominal_knees = self._robot.nominal_joint_positions()[self._knees]
-        # Discrete state: [have a step before, knee q then, knee target then, found at step].
-        self._layout = np.cumsum([1, legs, legs, legs])
-        initial = np.concatenate([[0.0], nominal_knees, nominal_knees, -np.ones(legs)])
+        # Discrete state: [have a step before, knee q then, the knee targets seen at the
+        # last two steps, found at step].
+        self._layout = np.cumsum([1, legs, legs, legs, legs])
+        initial = np.concatenate(
+            [[0.0], nominal_knees, nominal_knees, nominal_knees, -np.ones(legs)]
+        )
         self._state_index = self.DeclareDiscreteState(initial)
         self._observation_port = self.DeclareVectorInputPort(
             "observation", len(observation_names(self._robot))
@@ -98,23 +106,28 @@ class LegLossDetector(LeafSystem):
         return self._robot
 
     def _split(self, state: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
-        have, q_then, target_then, found = np.split(state, self._layout[:-1])
-        return bool(have[0] > 0.5), q_then, target_then, found
+        """(have a step before, knee q then, the knee targets seen (2, legs), found)."""
+        have, q_then, older, newer, found = np.split(state, self._layout[:-1])
+        return bool(have[0] > 0.5), q_then, np.array([older, newer]), found
 
     def _stopped_now(self, context: Context) -> np.ndarray:
         """Which knees stopped dead since the step before (False at the first step)."""
-        have, q_then, target_then, _ = self._split(
+        have, q_then, seen, _ = self._split(
             context.get_discrete_state(self._state_index).get_value()
         )
         if not have:
             return np.zeros(len(self._knees), dtype=bool)
         observation = self._observation_port.Eval(context)
-        target = self._targets_port.Eval(context)[self._knees]
+        # The targets seen at the last two steps and now: whether the controller's update
+        # at a step comes before this block's or after, its last change is among them.
+        targets = np.vstack([seen, self._targets_port.Eval(context)[self._knees]])
+        moved = np.abs(np.diff(targets, axis=0)).max(axis=0)
         config = self._config
+        still = np.abs(observation[self._knees] - q_then) <= config.still_position_rad
         return (
-            (np.abs(observation[self._knees] - q_then) <= config.still_position_rad)
+            (still | (not config.confirm_with_position))
             & (np.abs(observation[self._knee_velocities]) <= config.still_velocity_rad_s)
-            & (np.abs(target - target_then) >= config.moved_target_rad)
+            & (moved >= config.moved_target_rad)
         )
 
     def _found(self, context: Context) -> np.ndarray:
@@ -125,10 +138,11 @@ class LegLossDetector(LeafSystem):
 
     def _Update(self, context: Context, discrete_state: DiscreteValues) -> None:
         observation = self._observation_port.Eval(context)
+        _, _, seen, _ = self._split(context.get_discrete_state(self._state_index).get_value())
         target = self._targets_port.Eval(context)[self._knees]
         found = self._found(context)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            np.concatenate([[1.0], observation[self._knees], target, found])
+            np.concatenate([[1.0], observation[self._knees], seen[1], target, found])
         )
 
     def CalcLostLegs(self, context: Context, output: BasicVector) -> None:

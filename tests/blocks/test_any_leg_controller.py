@@ -134,16 +134,52 @@ def test_bad_any_leg_options_are_refused_by_name(spec, message):
         make_controller(spec)
 
 
-def test_in_a_scenario_the_loss_is_found_one_step_after_it_and_never_on_four_legs():
+def test_in_a_scenario_the_loss_is_found_at_once_and_never_on_four_legs():
     scenario = load_scenario("default", text="{amputations: [{leg: rear_right, start_s: 0.5}]}")
     controller = make_controller(f"any_leg?{TINY}")
     log = EpisodeRunner(MakeScenarioDiagram(scenario, controller)).run(
         duration_s=0.8, seed=4, stop_on_fall=False
     )
     assert log.extras["lost_leg_detected"] == "rear_right"
-    assert log.extras["lost_leg_detected_at_s"] == pytest.approx(0.52)
+    # At the loss's step, or the next where the knee's target had not moved just then.
+    assert 0.5 - 1e-9 <= log.extras["lost_leg_detected_at_s"] <= 0.52 + 1e-9
     intact = make_controller(f"any_leg?{TINY}")
     intact = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), intact)).run(
         duration_s=0.8, seed=4, stop_on_fall=False
     )
     assert intact.extras["lost_leg_detected"] is None
+
+
+def _actions(controller, leg_lost_at_s: float, duration_s: float = 0.5) -> np.ndarray:
+    text = f"{{amputations: [{{leg: front_right, start_s: {leg_lost_at_s}}}]}}"
+    scenario = load_scenario("default", text=text)
+    log = EpisodeRunner(MakeScenarioDiagram(scenario, controller)).run(
+        duration_s=duration_s, seed=5, stop_on_fall=False
+    )
+    return log.actions
+
+
+def test_the_controller_acts_on_the_loss_when_the_detector_finds_it():
+    from drake_metaloco.blocks.controllers.any_leg import ANY_LEG_EXPERTS, LegLossController
+    from drake_metaloco.blocks.leg_loss_detector import LegLossDetectorConfig
+
+    def experts():
+        chosen = {}
+        for leg, name in ANY_LEG_EXPERTS.items():
+            model, config = load_expert(resolve_expert(name))
+            chosen[leg] = (
+                model,
+                with_planner_overrides(config, {"population": 16, "iterations": 1, "horizon": 3}),
+            )
+        return chosen
+
+    told = _actions(make_controller(f"expert:{ANY_LEG_EXPERTS['front_right']}?{TINY}"), 0.3)
+    found_at_once = _actions(LegLossController(experts()), 0.3)
+    # Found at the loss's own step: the same actions as the expert told of it.
+    np.testing.assert_allclose(found_at_once, told, atol=1e-9)
+    # Confirmed by the position: the same up to the loss, a step later from then on.
+    later = LegLossDetectorConfig(confirm_with_position=True)
+    confirmed = _actions(LegLossController(experts(), detector_config=later), 0.3)
+    loss_step = 15
+    np.testing.assert_allclose(confirmed[:loss_step], told[:loss_step], atol=1e-9)
+    assert not np.allclose(confirmed[loss_step], told[loss_step], atol=1e-6)

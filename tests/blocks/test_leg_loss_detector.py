@@ -40,15 +40,17 @@ def _replay(log, config: LegLossDetectorConfig | None = None) -> np.ndarray:
     return np.array(flags)
 
 
-@pytest.mark.parametrize("leg", ["front_left", "rear_right"])
-def test_a_lost_leg_is_flagged_one_step_after_the_loss_and_no_other(leg):
+@pytest.mark.parametrize(
+    "leg, confirmed, delay",
+    [("front_left", False, 0), ("rear_right", False, 0), ("front_left", True, 1)],
+)
+def test_a_lost_leg_is_flagged_at_the_loss_or_a_step_later_and_no_other(leg, confirmed, delay):
     log = _recorded("random", "default", f"{{amputations: [{{leg: {leg}, start_s: {LOSS_S}}}]}}")
-    flags = _replay(log)
-    loss_step = round(LOSS_S / CONTROL_PERIOD_S)
+    flags = _replay(log, LegLossDetectorConfig(confirm_with_position=confirmed))
+    found = round(LOSS_S / CONTROL_PERIOD_S) + delay
     index = robot_description().leg_names.index(leg)
-    assert not flags[: loss_step + 1].any()  # nothing before the loss, nor at it
-    assert flags[loss_step + 1, index] == 1.0  # one step after
-    assert flags[loss_step + 1 :, index].all()  # and latched
+    assert not flags[:found].any()  # nothing before
+    assert flags[found:, index].all()  # then, and latched
     assert np.delete(flags, index, axis=1).sum() == 0
 
 
@@ -71,7 +73,9 @@ def test_a_leg_missing_from_the_start_is_flagged_at_the_first_step_its_target_mo
     [("random", "default"), ("stand", "default"), ("random", "damaged_motor")],
 )
 def test_no_leg_is_flagged_on_four_legs(controller, scenario):
-    assert _replay(_recorded(controller, scenario)).sum() == 0
+    log = _recorded(controller, scenario)
+    assert _replay(log).sum() == 0
+    assert _replay(log, LegLossDetectorConfig(confirm_with_position=True)).sum() == 0
 
 
 def test_a_knee_stopping_counts_only_while_its_target_moves():
