@@ -35,6 +35,11 @@ class LegLossDetectorConfig:
     confirm_with_position: bool = False
     still_position_rad: float = 1e-7
 
+    def __post_init__(self) -> None:
+        for name in ("still_velocity_rad_s", "moved_target_rad", "still_position_rad"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"the detector's {name} must be > 0, got {getattr(self, name)}")
+
 
 class LegLossDetector(LeafSystem):
     """Flags the leg whose lower part is gone, at the control step of the loss.

@@ -127,6 +127,8 @@ def test_the_experts_must_cover_every_leg_and_be_told_of_a_loss():
         ("any_leg?colour=red", "bad any_leg option 'colour=red'.*four_legged"),
         ("any_leg?four_legged=front_left", "four_legged must be one of front_right, rear_left"),
         ("any_leg?population=0", "population"),
+        ("any_leg?confirm_with_position=maybe", "confirm_with_position needs true or false"),
+        ("any_leg?moved_target_rad=-1", "moved_target_rad must be > 0"),
     ],
 )
 def test_bad_any_leg_options_are_refused_by_name(spec, message):

@@ -47,7 +47,7 @@ def controller_choices() -> str:
             *SIMPLE_CONTROLLERS,
             "expert:NAME|PATH[?PLANNER_OPTION=VALUE&...]",
             "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...]",
-            f"{ANY_LEG}[?four_legged=LEG&PLANNER_OPTION=VALUE&...]",
+            f"{ANY_LEG}[?four_legged=LEG&DETECTOR_OR_PLANNER_OPTION=VALUE&...]",
         ]
     )
 
@@ -108,9 +108,12 @@ def _make_expert(spec: str, *, device: str, robot: RobotDescription) -> System:
 
 def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System:
     """The shipped told experts behind the loss detector, with `?four_legged=LEG` (whose
-    four-legged gait walks before a loss) and planner options over theirs (default
-    `ANY_LEG_PLANNER`), e.g. `any_leg?four_legged=rear_left&horizon=20`; the told experts
-    are the SpotMicro's (another robot gets an error saying so)."""
+    four-legged gait walks before a loss), the detector's settings
+    (`LegLossDetectorConfig`, e.g. `confirm_with_position=true`) and planner options over
+    the experts' (default `ANY_LEG_PLANNER`), e.g. `any_leg?four_legged=rear_left&horizon=20`;
+    the told experts are the SpotMicro's (another robot gets an error saying so)."""
+    import dataclasses
+
     from drake_metaloco.blocks.controllers.any_leg import (
         ANY_LEG_EXPERTS,
         ANY_LEG_FOUR_LEGGED,
@@ -118,27 +121,42 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
         LegLossController,
     )
     from drake_metaloco.blocks.controllers.mpc import load_expert, resolve_expert
+    from drake_metaloco.blocks.leg_loss_detector import LegLossDetectorConfig
 
-    chosen, rest = split_options(query, ("four_legged",))
+    detector_defaults = LegLossDetectorConfig()
+    detector_keys = tuple(field.name for field in dataclasses.fields(LegLossDetectorConfig))
+    chosen, rest = split_options(query, ("four_legged", *detector_keys))
     planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
-            f"bad {ANY_LEG} option {rest[0]!r}; options are KEY=VALUE with KEY four_legged "
-            f"or one of {', '.join(PLANNER_OPTION_NAMES)}"
+            f"bad {ANY_LEG} option {rest[0]!r}; options are KEY=VALUE with KEY four_legged, "
+            f"one of {', '.join(detector_keys)} (the detector's) or one of "
+            f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's)"
         )
-    four_legged = str(chosen.get("four_legged", ANY_LEG_FOUR_LEGGED))
+    four_legged = str(chosen.pop("four_legged", ANY_LEG_FOUR_LEGGED))
     if four_legged not in ANY_LEG_EXPERTS:
         raise ControllerError(
             f"{ANY_LEG} four_legged must be one of {', '.join(ANY_LEG_EXPERTS)}, got "
             f"{four_legged!r}"
         )
+    try:
+        detector = LegLossDetectorConfig(
+            **{
+                key: typed_option(f"{ANY_LEG} option", key, value, getattr(detector_defaults, key))
+                for key, value in chosen.items()
+            }
+        )
+    except (RecipeError, ValueError) as error:
+        raise ControllerError(f"{ANY_LEG}: {error}") from None
     experts = {}
     try:
         for leg, name in ANY_LEG_EXPERTS.items():
             model, config = load_expert(resolve_expert(name), device=device, robot=robot)
             overrides = ANY_LEG_PLANNER | planner_overrides
             experts[leg] = (model, with_planner_overrides(config, overrides))
-        return LegLossController(experts, four_legged=four_legged, device=device, robot=robot)
+        return LegLossController(
+            experts, four_legged=four_legged, detector_config=detector, device=device, robot=robot
+        )
     except (ValueError, TypeError, FileNotFoundError) as error:
         raise ControllerError(f"cannot build {ANY_LEG}: {error}") from None
 
