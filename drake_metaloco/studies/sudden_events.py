@@ -17,6 +17,8 @@ from drake_metaloco.studies.registry import (
 )
 from drake_metaloco.studies.runner import EpisodeTask
 from drake_metaloco.studies.three_legs import (
+    ANY_LEG_CONTROLLER,
+    ANY_LEG_LABEL,
     META_THREE_LEGS,
     late_leg_loss_time_s,
     leg_loss_study,
@@ -116,6 +118,7 @@ ALL_AT_ONCE_ROWS = (
     ("meta-trained, three legs", META_THREE_LEGS),
     ("meta-trained, four conditions", META_FOUR),
     ("default expert", DEFAULT_EXPERT),
+    (ANY_LEG_LABEL, ANY_LEG_CONTROLLER),
 )
 
 

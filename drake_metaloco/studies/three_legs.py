@@ -229,6 +229,21 @@ LEG_LOSS_ROWS = (
     (LEG_LOSS_LABEL, META_THREE_LEGS, LEGS),
     (ANY_LEG_LABEL, ANY_LEG_CONTROLLER, LEGS),
 )
+#: The any-leg controller's two choices, each against the other option: the loss found a
+#: step later (the knee's position confirming it; on the front legs, where it mattered on
+#: the tuning seeds) and the rear-left told expert's four-legged gait before the loss.
+ANY_LEG_ABLATION_ROWS = (
+    (
+        f"{ANY_LEG_LABEL}, found a step later",
+        f"{ANY_LEG_CONTROLLER}?confirm_with_position=true",
+        ("front_right", "front_left"),
+    ),
+    (
+        f"{ANY_LEG_LABEL}, rear-left gait before the loss",
+        f"{ANY_LEG_CONTROLLER}?four_legged=rear_left",
+        LEGS,
+    ),
+)
 
 
 def leg_loss_study(
@@ -405,7 +420,7 @@ register(
         "leg_loss",
         "a lower leg lost at 2–6 s of a walk on four legs: the three-legs meta-model "
         "recognising the loss and walking on",
-        LEG_LOSS_ROWS,
+        LEG_LOSS_ROWS + ANY_LEG_ABLATION_ROWS,
         leg_loss_time_s,
         "2.0–6.0 s",
     ),

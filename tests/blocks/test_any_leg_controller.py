@@ -129,6 +129,7 @@ def test_the_experts_must_cover_every_leg_and_be_told_of_a_loss():
         ("any_leg?population=0", "population"),
         ("any_leg?confirm_with_position=maybe", "confirm_with_position needs true or false"),
         ("any_leg?moved_target_rad=-1", "moved_target_rad must be > 0"),
+        ("any_leg?still_velocity_rad_s=NaN", "still_velocity_rad_s needs a finite number"),
     ],
 )
 def test_bad_any_leg_options_are_refused_by_name(spec, message):

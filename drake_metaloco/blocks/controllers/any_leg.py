@@ -111,7 +111,6 @@ class LegLossMpc(JointTargetController):
         for leg in robot.leg_names:
             source = leg if leg in experts else mirrored_name(leg)
             self._members.append(_Member(source, after_loss[source], source != leg))
-        self._configs = {leg: config for leg, (_, config) in experts.items()}
         self._lost_legs_port = self.DeclareVectorInputPort("lost_legs", len(robot.leg_names))
         # (warm start, planned in the mirror image) and the step times.
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make((None, False)))
