@@ -1,0 +1,118 @@
+"""Real-time factor and MPC step of the shipped controllers, on one torch thread, idle and
+beside one busy process.
+
+    python benchmarks/controller_speed.py [--seconds 2] [--out results/controller_speed]
+        [--controllers any_leg expert:default ...]
+
+Each controller walks `--seconds` of its own scenario (the scenario `simulate` runs it in
+by default, else `default`) once idle and once beside one process spinning on a core (the
+load the threading rule is about), and writes `--out`/report.md: the median MPC step (its
+first step, which builds the warm start, left out) and the episode's real-time factor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+from pathlib import Path
+
+import torch
+
+from drake_metaloco.blocks.controllers import ControllerError, make_controller
+from drake_metaloco.diagram import MakeScenarioDiagram
+from drake_metaloco.episode import EpisodeRunner
+from drake_metaloco.programs.artifacts import atomic_write_text
+from drake_metaloco.programs.simulate import scenario_controller
+from drake_metaloco.scenario import DEFAULT_ROBOT, load_scenario, scenario_names
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mpc_speed import busy_process  # noqa: E402  (benchmarks/ is not a package)
+from peers import cpu_name  # noqa: E402
+
+#: The controllers measured by default: `any_leg` and the meta-models, then every
+#: scenario's own (SpotMicro).
+EXTRA_CONTROLLERS = ("any_leg", "meta:four_conditions", "meta:three_legs")
+
+
+def shipped_controllers() -> dict[str, str]:
+    """Controller -> the scenario it is measured in: every SpotMicro scenario's own
+    controller in its first scenario, and `EXTRA_CONTROLLERS` in `default`."""
+    chosen: dict[str, str] = {}
+    for name in scenario_names():
+        scenario = load_scenario(name)
+        if scenario.robot == DEFAULT_ROBOT:
+            chosen.setdefault(scenario_controller(scenario), name)
+    for controller in EXTRA_CONTROLLERS:
+        chosen.setdefault(controller, "default")
+    return chosen
+
+
+def measure(controller: str, scenario: str, seconds: float) -> tuple[float | None, float]:
+    """(MPC step median in ms, or None for a controller without one; real-time factor)."""
+    log = EpisodeRunner(MakeScenarioDiagram(load_scenario(scenario), make_controller(controller)))
+    episode = log.run(duration_s=seconds, seed=0, stop_on_fall=False)
+    step = episode.extras.get("mpc_step_ms_median")
+    return step, episode.duration_s / max(episode.wall_time_s, 1e-9)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=2.0, help="simulated per measurement")
+    parser.add_argument("--controllers", nargs="+", default=None, help="default: the shipped")
+    parser.add_argument("--out", type=Path, default=Path("results/controller_speed"))
+    args = parser.parse_args(argv)
+    if not args.seconds > 0:
+        print(f"--seconds must be positive, got {args.seconds}", file=sys.stderr)
+        return 2
+    controllers = shipped_controllers()
+    if args.controllers:
+        controllers = {c: controllers.get(c.partition("?")[0], "default") for c in args.controllers}
+    torch.set_num_threads(1)
+    rows = []
+    try:
+        for controller, scenario in controllers.items():
+            cells = []
+            for busy in (False, True):
+                with busy_process(busy):
+                    cells.append(measure(controller, scenario, args.seconds))
+            rows.append((controller, scenario, cells))
+    except ControllerError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+
+    def step(value: float | None) -> str:
+        return "—" if value is None else f"{value:.1f} ms"
+
+    lines = [
+        "# Real-time factor and MPC step of the shipped controllers",
+        "",
+        f"`python benchmarks/controller_speed.py --seconds {args.seconds:g}`: one torch thread; "
+        f"each controller walks {args.seconds:g} s of its scenario, idle and beside one process "
+        f"spinning on a core. CPU: {cpu_name()}, {os.cpu_count()} cores; load average "
+        f"{os.getloadavg()[0]:.1f} at the end.",
+        "",
+        "| controller | scenario | MPC step, idle | real time, idle | MPC step, busy | "
+        "real time, busy |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for controller, scenario, ((idle_step, idle_rtf), (busy_step, busy_rtf)) in rows:
+        lines.append(
+            f"| `{controller}` | {scenario} | {step(idle_step)} | {idle_rtf:.2f}× | "
+            f"{step(busy_step)} | {busy_rtf:.2f}× |"
+        )
+    slow = [c for c, _, ((_, idle_rtf), _) in rows if idle_rtf < 1.0]
+    lines.append(
+        "\nSlower than real time idle: "
+        + (", ".join(f"`{c}`" for c in slow) if slow else "none")
+        + f". Median real-time factor idle: {statistics.median(r[2][0][1] for r in rows):.2f}×."
+    )
+    text = "\n".join(lines) + "\n"
+    atomic_write_text(args.out / "report.md", text)
+    print(text, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
