@@ -1,13 +1,14 @@
 """Real-time factor and MPC step of the shipped controllers, on one torch thread, idle and
 beside one busy process.
 
-    python benchmarks/controller_speed.py [--seconds 2] [--out results/controller_speed]
-        [--controllers any_leg expert:default ...]
+    python benchmarks/controller_speed.py [--seconds 2] [--repeats 3]
+        [--out results/controller_speed] [--controllers any_leg expert:default ...]
 
 Each controller walks `--seconds` of its own scenario (the scenario `simulate` runs it in
 by default, else `default`) once idle and once beside one process spinning on a core (the
-load the threading rule is about), and writes `--out`/report.md: the median MPC step (its
-first step, which builds the warm start, left out) and the episode's real-time factor.
+load the threading rule is about), `--repeats` times, the controllers interleaved so that
+the machine's drift falls on all alike; `--out`/report.md gets the medians over the
+repeats of the MPC step median and of the episode's real-time factor.
 """
 
 from __future__ import annotations
@@ -26,14 +27,20 @@ from drake_metaloco.episode import EpisodeRunner
 from drake_metaloco.programs.artifacts import atomic_write_text
 from drake_metaloco.programs.simulate import scenario_controller
 from drake_metaloco.scenario import DEFAULT_ROBOT, load_scenario, scenario_names
+from drake_metaloco.studies.three_legs import ANY_LEG_CONTROLLER, ANY_LEG_REAL_TIME
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mpc_speed import busy_process  # noqa: E402  (benchmarks/ is not a package)
 from peers import cpu_name  # noqa: E402
 
-#: The controllers measured by default: `any_leg` and the meta-models, then every
-#: scenario's own (SpotMicro).
-EXTRA_CONTROLLERS = ("any_leg", "meta:four_conditions", "meta:three_legs")
+#: Measured besides every scenario's own controller: `any_leg`, also with the planner that
+#: runs in real time, and the meta-models.
+EXTRA_CONTROLLERS = (
+    ANY_LEG_CONTROLLER,
+    ANY_LEG_CONTROLLER + ANY_LEG_REAL_TIME,
+    "meta:four_conditions",
+    "meta:three_legs",
+)
 
 
 def shipped_controllers() -> dict[str, str]:
@@ -60,27 +67,42 @@ def measure(controller: str, scenario: str, seconds: float) -> tuple[float | Non
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=2.0, help="simulated per measurement")
+    parser.add_argument("--repeats", type=int, default=3, help="measurements per cell")
     parser.add_argument("--controllers", nargs="+", default=None, help="default: the shipped")
     parser.add_argument("--out", type=Path, default=Path("results/controller_speed"))
     args = parser.parse_args(argv)
     if not args.seconds > 0:
         print(f"--seconds must be positive, got {args.seconds}", file=sys.stderr)
         return 2
+    if args.repeats < 1:
+        print(f"--repeats must be at least 1, got {args.repeats}", file=sys.stderr)
+        return 2
     controllers = shipped_controllers()
     if args.controllers:
-        controllers = {c: controllers.get(c.partition("?")[0], "default") for c in args.controllers}
+        controllers = {c: controllers.get(c, "default") for c in args.controllers}
     torch.set_num_threads(1)
-    rows = []
+    measured: dict[tuple[str, bool], list[tuple[float | None, float]]] = {}
     try:
-        for controller, scenario in controllers.items():
-            cells = []
-            for busy in (False, True):
-                with busy_process(busy):
-                    cells.append(measure(controller, scenario, args.seconds))
-            rows.append((controller, scenario, cells))
+        for _ in range(args.repeats):
+            for controller, scenario in controllers.items():
+                for busy in (False, True):
+                    with busy_process(busy):
+                        cell = measure(controller, scenario, args.seconds)
+                    measured.setdefault((controller, busy), []).append(cell)
     except ControllerError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+
+    def medians(cells: list[tuple[float | None, float]]) -> tuple[float | None, float]:
+        steps = [step for step, _ in cells if step is not None]
+        return (statistics.median(steps) if steps else None), statistics.median(
+            factor for _, factor in cells
+        )
+
+    rows = [
+        (controller, scenario, [medians(measured[(controller, busy)]) for busy in (False, True)])
+        for controller, scenario in controllers.items()
+    ]
 
     def step(value: float | None) -> str:
         return "—" if value is None else f"{value:.1f} ms"
@@ -88,9 +110,10 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Real-time factor and MPC step of the shipped controllers",
         "",
-        f"`python benchmarks/controller_speed.py --seconds {args.seconds:g}`: one torch thread; "
-        f"each controller walks {args.seconds:g} s of its scenario, idle and beside one process "
-        f"spinning on a core. CPU: {cpu_name()}, {os.cpu_count()} cores; load average "
+        f"`python benchmarks/controller_speed.py --seconds {args.seconds:g} --repeats "
+        f"{args.repeats}`: one torch thread; each controller walks {args.seconds:g} s of its "
+        f"scenario, idle and beside one process spinning on a core, {args.repeats} times "
+        f"(medians). CPU: {cpu_name()}, {os.cpu_count()} cores; load average "
         f"{os.getloadavg()[0]:.1f} at the end.",
         "",
         "| controller | scenario | MPC step, idle | real time, idle | MPC step, busy | "

@@ -62,6 +62,9 @@ LEGS = robot_description().legs_counterclockwise_from("front_right")
 #: The loss detector feeding the experts told of each leg's loss (mirrored for the other two).
 ANY_LEG_CONTROLLER = "any_leg"
 ANY_LEG_LABEL = "loss detector + told experts"
+#: Its planner at half the population and one iteration: faster than real time on one
+#: thread, idle and beside a busy process (`benchmarks/controller_speed.py`).
+ANY_LEG_REAL_TIME = "?population=100&iterations=1"
 ANY_LEG_ROWS = (
     ("stand", "stand"),
     ("default expert", DEFAULT_EXPERT),
@@ -229,9 +232,10 @@ LEG_LOSS_ROWS = (
     (LEG_LOSS_LABEL, META_THREE_LEGS, LEGS),
     (ANY_LEG_LABEL, ANY_LEG_CONTROLLER, LEGS),
 )
-#: The any-leg controller's two choices, each against the other option: the loss found a
+#: The any-leg controller's choices, each against the other option: the loss found a
 #: step later (the knee's position confirming it; on the front legs, where it mattered on
-#: the tuning seeds) and the rear-left told expert's four-legged gait before the loss.
+#: the tuning seeds), the rear-left told expert's four-legged gait before the loss, and a
+#: planner that runs in real time.
 ANY_LEG_ABLATION_ROWS = (
     (
         f"{ANY_LEG_LABEL}, found a step later",
@@ -241,6 +245,11 @@ ANY_LEG_ABLATION_ROWS = (
     (
         f"{ANY_LEG_LABEL}, rear-left gait before the loss",
         f"{ANY_LEG_CONTROLLER}?four_legged=rear_left",
+        LEGS,
+    ),
+    (
+        f"{ANY_LEG_LABEL}, iCEM 100 × 1 × H 15 (faster than real time)",
+        f"{ANY_LEG_CONTROLLER}{ANY_LEG_REAL_TIME}",
         LEGS,
     ),
 )
