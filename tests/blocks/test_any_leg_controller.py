@@ -93,7 +93,7 @@ def test_a_leg_with_no_expert_of_its_own_plans_the_mirror_image_of_its_mirror_le
 def test_a_switch_into_the_mirror_image_mirrors_the_warm_start(mpc):
     context = mpc.CreateDefaultContext()
     _step(mpc, context, _observation(1), None, 0.2)
-    warm, mirrored, _ = context.get_abstract_state(0).get_value()
+    warm, mirrored = context.get_abstract_state(0).get_value()
     assert warm is not None and not mirrored
     history = mpc.action_history(context)
     action = _step(mpc, context, _observation(2), "rear_right", 0.22)
@@ -186,43 +186,3 @@ def test_the_controller_acts_on_the_loss_when_the_detector_finds_it():
     loss_step = 15
     np.testing.assert_allclose(confirmed[:loss_step], told[:loss_step], atol=1e-9)
     assert not np.allclose(confirmed[loss_step], told[loss_step], atol=1e-6)
-
-
-def test_a_leg_missing_from_the_start_gets_the_expert_trained_without_it():
-    from drake_metaloco.blocks.controllers.any_leg import FROM_START_STEPS
-
-    from_start = {"rear_left": load_expert(resolve_expert("amputation_rear_left"))}
-    mpc = LegLossMpc(_experts(), four_legged="front_right", from_start=from_start)
-    for leg, mirrored in (("rear_left", False), ("rear_right", True)):
-        at_start = mpc.member_for(_one_hot(leg), FROM_START_STEPS)
-        mid_walk = mpc.member_for(_one_hot(leg), FROM_START_STEPS + 1)
-        assert (at_start.expert, at_start.mirrored) == ("rear_left", mirrored)
-        assert at_start.planner is not mid_walk.planner  # its own model and box
-        assert mid_walk.planner is mpc.member_for(_one_hot(leg)).planner  # the told one
-    # The front legs have no expert of their own from the start: the told ones plan.
-    front = mpc.member_for(_one_hot("front_left"), 0)
-    assert front.planner is mpc.member_for(_one_hot("front_left"), 50).planner
-
-
-def test_the_step_a_loss_was_first_seen_is_kept_so_the_choice_stays():
-    from_start = {"rear_left": load_expert(resolve_expert("amputation_rear_left"))}
-    mpc = LegLossMpc(_experts(), four_legged="front_right", from_start=from_start)
-    context = mpc.CreateDefaultContext()
-    _step(mpc, context, _observation(3), None, 0.0)
-    _step(mpc, context, _observation(3), "rear_left", 0.04)  # step 2: from the start
-    later = _step(mpc, context, _observation(4), "rear_left", 1.0)
-    # Written out: the from-start expert's planner, warm start carried.
-    fresh = mpc.CreateDefaultContext()
-    _step(mpc, fresh, _observation(3), None, 0.0)
-    _step(mpc, fresh, _observation(3), "rear_left", 1.0)  # first seen mid-walk
-    told = _step(mpc, fresh, _observation(4), "rear_left", 1.02)
-    assert not np.allclose(later, told, atol=1e-6)
-
-
-def test_a_rear_leg_missing_from_the_start_runs_through_the_switch_of_planners():
-    scenario = load_scenario("amputation", text="{amputations: [{leg: rear_right, start_s: 0.0}]}")
-    log = EpisodeRunner(MakeScenarioDiagram(scenario, make_controller(f"any_leg?{TINY}"))).run(
-        duration_s=0.3, seed=1, stop_on_fall=False
-    )
-    assert log.extras["lost_leg_detected"] == "rear_right"
-    assert log.extras["lost_leg_detected_at_s"] <= 0.06

@@ -56,8 +56,6 @@ class _Member:
     expert: str  # the leg whose told expert plans
     planner: Planner
     mirrored: bool
-    #: The planner and its options: a warm start carries over only to the same.
-    settings: tuple = ()
 
 
 class LegLossMpc(JointTargetController):
@@ -108,9 +106,6 @@ class LegLossMpc(JointTargetController):
         self._observation_mirror = observation_mirror(robot)
         self._action_mirror = action_mirror(robot)
 
-        def settings(config: MpcConfig) -> tuple:
-            return (config.planner, tuple(sorted(config.planner_options.items())))
-
         def planner(model: ForwardModel, config: MpcConfig, center) -> Planner:
             return make_mpc_planner(
                 model.to(self._device).eval(),
@@ -126,17 +121,12 @@ class LegLossMpc(JointTargetController):
         }
         model, config = experts[four_legged]
         self._four_legged = _Member(
-            four_legged,
-            planner(model, config, config.nominal_joint_positions),
-            False,
-            settings(config),
+            four_legged, planner(model, config, config.nominal_joint_positions), False
         )
         self._members = []
         for leg in robot.leg_names:
             source = leg if leg in experts else mirrored_name(leg)
-            self._members.append(
-                _Member(source, after_loss[source], source != leg, settings(experts[source][1]))
-            )
+            self._members.append(_Member(source, after_loss[source], source != leg))
         from_start = dict(from_start or {})
         for leg in from_start:
             robot.leg(leg)  # an unknown leg: a ValueError naming the valid ones
@@ -150,9 +140,9 @@ class LegLossMpc(JointTargetController):
             if source in from_start:
                 self._from_start_members[index] = _Member(source, own_box[source], source != leg)
         self._lost_legs_port = self.DeclareVectorInputPort("lost_legs", len(robot.leg_names))
-        # (warm start, planned in the mirror image, by a planner of these settings), the
-        # step a loss was first seen at (None: not yet) and the step times.
-        self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make((None, False, ())))
+        # (warm start, planned in the mirror image), the step a loss was first seen at
+        # (None: not yet) and the step times.
+        self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make((None, False)))
         self._first_seen_index = self.DeclareAbstractState(AbstractValue.Make(None))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
 
@@ -182,11 +172,7 @@ class LegLossMpc(JointTargetController):
         if member.mirrored:
             observation = self._observation_mirror(observation)
             history = self._action_mirror(history)
-        warm_start, warm_mirrored, warm_settings = context.get_abstract_state(
-            self._warm_start_index
-        ).get_value()
-        if warm_settings != member.settings:  # another planner: its own start
-            warm_start = None
+        warm_start, warm_mirrored = context.get_abstract_state(self._warm_start_index).get_value()
         if warm_start is not None and warm_mirrored != member.mirrored:
             warm_start = self._action_mirror(warm_start)
         planner = member.planner
@@ -201,7 +187,7 @@ class LegLossMpc(JointTargetController):
         if member.mirrored:
             action = self._action_mirror(action)
         state.get_mutable_abstract_state(self._warm_start_index).set_value(
-            (planner.warm_start, member.mirrored, member.settings)
+            (planner.warm_start, member.mirrored)
         )
         step_times = context.get_abstract_state(self._step_times_index).get_value()
         elapsed_ms = (time.perf_counter() - start) * 1e3
