@@ -110,16 +110,13 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     """The shipped told experts behind the loss detector, with `?four_legged=LEG` (whose
     four-legged gait walks before a loss), the detector's settings
     (`LegLossDetectorConfig`, e.g. `confirm_with_position=true`) and planner options over
-    the told experts' (default `ANY_LEG_PLANNER`; the experts for a leg missing from the
-    start, `ANY_LEG_FROM_START`, keep their own), e.g.
-    `any_leg?four_legged=rear_left&horizon=20`;
+    the experts' (default `ANY_LEG_PLANNER`), e.g. `any_leg?four_legged=rear_left&horizon=20`;
     the told experts are the SpotMicro's (another robot gets an error saying so)."""
     import dataclasses
 
     from drake_metaloco.blocks.controllers.any_leg import (
         ANY_LEG_EXPERTS,
         ANY_LEG_FOUR_LEGGED,
-        ANY_LEG_FROM_START,
         ANY_LEG_PLANNER,
         LegLossController,
     )
@@ -157,17 +154,8 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
             model, config = load_expert(resolve_expert(name), device=device, robot=robot)
             overrides = ANY_LEG_PLANNER | planner_overrides
             experts[leg] = (model, with_planner_overrides(config, overrides))
-        from_start = {  # their own planner: the one they were evaluated with
-            leg: load_expert(resolve_expert(name), device=device, robot=robot)
-            for leg, name in ANY_LEG_FROM_START.items()
-        }
         return LegLossController(
-            experts,
-            four_legged=four_legged,
-            from_start=from_start,
-            detector_config=detector,
-            device=device,
-            robot=robot,
+            experts, four_legged=four_legged, detector_config=detector, device=device, robot=robot
         )
     except (ValueError, TypeError, FileNotFoundError) as error:
         raise ControllerError(f"cannot build {ANY_LEG}: {error}") from None

@@ -36,15 +36,6 @@ ANY_LEG_EXPERTS = {
 }
 #: Whose four-legged gait it walks before a loss.
 ANY_LEG_FOUR_LEGGED = "front_right"
-#: For a lower leg missing from the start (found within `FROM_START_STEPS`), the expert
-#: trained without it from the start, by leg (the other rear leg by mirroring): on seeds
-#: 50-69 with the rear left missing from the start, `expert:amputation_rear_left` walked
-#: 20 of 20, the told rear-left expert 7 of 10 (60-69). The front legs keep their told
-#: experts, which walked every front-leg episode of `amputation_any_leg`.
-ANY_LEG_FROM_START = {"rear_left": "amputation_rear_left"}
-#: A loss found at or before this control step is a leg missing from the start: the robot
-#: has not walked yet (the detector finds it at the first step its knee target moves).
-FROM_START_STEPS = 3
 #: The told experts' planner (`studies.sudden_events.TOLD_PLANNER_H15`): iCEM 200 × 2 × H 15.
 ANY_LEG_PLANNER = {"population": 200, "iterations": 2, "horizon": 15}
 
@@ -76,16 +67,10 @@ class LegLossMpc(JointTargetController):
         output_ports:
         - desired_joint_positions
 
-    A loss first seen at or before control step `FROM_START_STEPS` is a leg missing from
-    the start: for the legs `from_start` covers (or their mirror legs), the expert trained
-    without that leg from the start plans from then on, in its own box (its stance).
-
     Args:
         experts: by the leg each was trained to lose, its forward model and MPC settings
             (with `stance_after_loss`). Every other leg must have its mirror leg here.
         four_legged: the leg whose expert walks before any loss.
-        from_start: by leg, the forward model and MPC settings of an expert trained with
-            that lower leg missing from the start (none: the told experts for those too).
         device: where the planners run.
         robot: the robot it controls (default: SpotMicro).
     """
@@ -95,7 +80,6 @@ class LegLossMpc(JointTargetController):
         experts: Mapping[str, tuple[ForwardModel, MpcConfig]],
         *,
         four_legged: str,
-        from_start: Mapping[str, tuple[ForwardModel, MpcConfig]] | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
     ) -> None:
@@ -127,47 +111,23 @@ class LegLossMpc(JointTargetController):
         for leg in robot.leg_names:
             source = leg if leg in experts else mirrored_name(leg)
             self._members.append(_Member(source, after_loss[source], source != leg))
-        from_start = dict(from_start or {})
-        for leg in from_start:
-            robot.leg(leg)  # an unknown leg: a ValueError naming the valid ones
-        own_box = {
-            leg: planner(model, config, config.nominal_joint_positions)
-            for leg, (model, config) in from_start.items()
-        }
-        self._from_start_members = list(self._members)
-        for index, leg in enumerate(robot.leg_names):
-            source = leg if leg in from_start else mirrored_name(leg)
-            if source in from_start:
-                self._from_start_members[index] = _Member(source, own_box[source], source != leg)
         self._lost_legs_port = self.DeclareVectorInputPort("lost_legs", len(robot.leg_names))
-        # (warm start, planned in the mirror image), the step a loss was first seen at
-        # (None: not yet) and the step times.
+        # (warm start, planned in the mirror image) and the step times.
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make((None, False)))
-        self._first_seen_index = self.DeclareAbstractState(AbstractValue.Make(None))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
 
     @property
     def model_evaluations_per_step(self) -> int:
         return max(member.planner.model_evaluations_per_step for member in self._members)
 
-    def member_for(self, lost_legs: np.ndarray, first_seen_step: int | None = None) -> _Member:
-        """Who plans with these legs flagged lost (the first flagged leg's member), the
-        loss first seen at `first_seen_step` (at or before `FROM_START_STEPS`: missing
-        from the start)."""
+    def member_for(self, lost_legs: np.ndarray) -> _Member:
+        """Who plans with these legs flagged lost: the first flagged leg's member."""
         flagged = np.flatnonzero(np.asarray(lost_legs) > 0.5)
-        if not len(flagged):
-            return self._four_legged
-        from_start = first_seen_step is not None and first_seen_step <= FROM_START_STEPS
-        return (self._from_start_members if from_start else self._members)[flagged[0]]
+        return self._members[flagged[0]] if len(flagged) else self._four_legged
 
     def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
         start = time.perf_counter()
-        lost_legs = self._lost_legs_port.Eval(context)
-        first_seen = context.get_abstract_state(self._first_seen_index).get_value()
-        if first_seen is None and np.any(np.asarray(lost_legs) > 0.5):
-            first_seen = self.step_index(context)
-            state.get_mutable_abstract_state(self._first_seen_index).set_value(first_seen)
-        member = self.member_for(lost_legs, first_seen)
+        member = self.member_for(self._lost_legs_port.Eval(context))
         observation = np.asarray(self._observation_port.Eval(context))
         if member.mirrored:
             observation = self._observation_mirror(observation)
@@ -250,7 +210,6 @@ class LegLossController(Diagram):
         experts: Mapping[str, tuple[ForwardModel, MpcConfig]],
         *,
         four_legged: str = ANY_LEG_FOUR_LEGGED,
-        from_start: Mapping[str, tuple[ForwardModel, MpcConfig]] | None = None,
         detector_config: LegLossDetectorConfig | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
@@ -262,14 +221,7 @@ class LegLossController(Diagram):
             "leg_loss_detector", LegLossDetector(detector_config, robot=robot)
         )
         self.mpc = builder.AddNamedSystem(
-            "mpc",
-            LegLossMpc(
-                experts,
-                four_legged=four_legged,
-                from_start=from_start,
-                device=device,
-                robot=robot,
-            ),
+            "mpc", LegLossMpc(experts, four_legged=four_legged, device=device, robot=robot)
         )
         builder.Connect(
             self.detector.GetOutputPort("lost_legs"), self.mpc.GetInputPort("lost_legs")
