@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from drake_metaloco.blocks.controllers.any_leg import ANY_LEG_PLANNER
 from drake_metaloco.studies import stats
 from drake_metaloco.studies.plots import bar_plot, grouped_bar_plot, likelihood_plot
 from drake_metaloco.studies.registry import (
@@ -90,7 +91,7 @@ def _push_report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
 TOLD_PLANNER = "?population=200&iterations=2"
 #: The same at horizon 15 (6 000 rows): chosen on seeds 50-59 (`late_leg_loss_time_s`),
 #: front right 9 of 10 against 8 at horizon 20 and 7 at horizon 10; rear left 10 of 10.
-TOLD_PLANNER_H15 = f"{TOLD_PLANNER}&horizon=15"
+TOLD_PLANNER_H15 = "?" + "&".join(f"{key}={value}" for key, value in ANY_LEG_PLANNER.items())
 TOLD_ROWS = tuple(
     row
     for leg, side in (("front_right", "front right"), ("rear_left", "rear left"))

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from drake_metaloco.blocks.controllers import ANY_LEG
 from drake_metaloco.robots import robot_description
 from drake_metaloco.studies.paper import PAPER_ANY_LEG, PAPER_LEG_LOSS, PAPER_THREE_LEGS
 from drake_metaloco.studies.plots import (
@@ -60,7 +61,7 @@ AMPUTATION_ROWS = (
 #: counter-clockwise seen from above: the columns of the any-leg tables.
 LEGS = robot_description().legs_counterclockwise_from("front_right")
 #: The loss detector feeding the experts told of each leg's loss (mirrored for the other two).
-ANY_LEG_CONTROLLER = "any_leg"
+ANY_LEG_CONTROLLER = ANY_LEG
 ANY_LEG_LABEL = "loss detector + told experts"
 #: Its planner at half the population and one iteration: faster than real time on one
 #: thread, idle and beside a busy process (`benchmarks/controller_speed.py`).

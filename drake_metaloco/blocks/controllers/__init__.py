@@ -134,11 +134,6 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
             f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's)"
         )
     four_legged = str(chosen.pop("four_legged", ANY_LEG_FOUR_LEGGED))
-    if four_legged not in ANY_LEG_EXPERTS:
-        raise ControllerError(
-            f"{ANY_LEG} four_legged must be one of {', '.join(ANY_LEG_EXPERTS)}, got "
-            f"{four_legged!r}"
-        )
     try:
         detector = LegLossDetectorConfig(
             **{

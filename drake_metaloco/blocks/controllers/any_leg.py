@@ -1,8 +1,8 @@
 """The any-leg controller: a loss detector and the experts told of each leg's loss.
 
 The meta controller must first recognise a loss from transitions (0.08–0.34 s), and the
-robot falls within 0.3 s. Here the plant's own cue (`LegLossDetector`) flags the leg one
-control step after the loss, and the expert trained on losing that leg plans from then
+robot falls within 0.3 s. Here the plant's own cue (`LegLossDetector`) flags the leg at
+the control step of the loss, and the expert trained on losing that leg plans from then
 on, in its three-legged box. Two legs have experts of their own (front right, rear
 left); the other two use the mirror image of their mirror leg's: observation, action
 history and warm start mirrored in, the action mirrored out.
@@ -36,7 +36,8 @@ ANY_LEG_EXPERTS = {
 }
 #: Whose four-legged gait it walks before a loss.
 ANY_LEG_FOUR_LEGGED = "front_right"
-#: The told experts' planner (`studies.sudden_events.TOLD_PLANNER_H15`): iCEM 200 × 2 × H 15.
+#: The told experts' planner, iCEM 200 × 2 × H 15 (chosen on seeds 50-59; the study rows
+#: of `studies.sudden_events` use it as `TOLD_PLANNER_H15`).
 ANY_LEG_PLANNER = {"population": 200, "iterations": 2, "horizon": 15}
 
 
@@ -184,7 +185,7 @@ def _check_experts(
         )
     if four_legged not in experts:
         raise ValueError(
-            f"four_legged must be one of the experts' legs ({', '.join(experts)}), got "
+            f"four_legged must be one of {', '.join(experts)} (the experts' legs), got "
             f"{four_legged!r}"
         )
 
