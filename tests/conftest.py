@@ -1,3 +1,4 @@
+import importlib.util
 import os
 import shutil
 from pathlib import Path
@@ -10,6 +11,12 @@ torch.set_num_threads(1)
 
 #: The system tools tests run, by the Debian package that installs them.
 SYSTEM_TOOLS = {"graphviz": ("dot",), "chromium": ("chromium", "chromium-browser")}
+#: The Python packages that only some tests need, by the command that installs them.
+OPTIONAL_PACKAGES = {
+    "stable_baselines3": 'pip install -e ".[peers]"',
+    # mbrl 0.2.0's pins do not fit Python 3.11 (benchmarks/peers_pets.py), so no extra has it.
+    "mbrl": "pip install --no-deps mbrl==0.2.0",
+}
 
 
 def pytest_configure(config):
@@ -18,6 +25,17 @@ def pytest_configure(config):
         "needs_tool(package): runs a system tool (SYSTEM_TOOLS in tests/conftest.py); "
         "skipped where it is missing, failed under CI=true",
     )
+    config.addinivalue_line(
+        "markers",
+        "needs_package(module): imports an optional package (OPTIONAL_PACKAGES in "
+        "tests/conftest.py); skipped where it is missing, failed under CI=true",
+    )
+
+
+def _skip_or_fail(message: str) -> None:
+    if os.environ.get("CI", "").lower() in ("true", "1"):
+        pytest.fail(f"CI=true and {message}", pytrace=False)
+    pytest.skip(message)
 
 
 def pytest_runtest_setup(item):
@@ -27,10 +45,11 @@ def pytest_runtest_setup(item):
         (package,) = marker.args
         if any(shutil.which(name) for name in SYSTEM_TOOLS[package]):
             continue
-        message = f"needs `{SYSTEM_TOOLS[package][0]}`: apt-get install -y {package}"
-        if os.environ.get("CI", "").lower() in ("true", "1"):
-            pytest.fail(f"CI=true and {message}", pytrace=False)
-        pytest.skip(message)
+        _skip_or_fail(f"needs `{SYSTEM_TOOLS[package][0]}`: apt-get install -y {package}")
+    for marker in item.iter_markers("needs_package"):
+        (module,) = marker.args
+        if importlib.util.find_spec(module) is None:
+            _skip_or_fail(f"needs {module}: {OPTIONAL_PACKAGES[module]}")
 
 
 @pytest.fixture
@@ -68,13 +87,8 @@ TINY_A1_META_TRAINING = (
 
 
 def _needs_the_a1_model():
-    import importlib.util
-
     if importlib.util.find_spec("pybullet_data") is None:
-        message = 'the A1 model comes with pybullet: pip install -e ".[a1]"'
-        if os.environ.get("CI", "").lower() in ("true", "1"):
-            pytest.fail(f"CI=true and {message}", pytrace=False)
-        pytest.skip(message)
+        _skip_or_fail('the A1 model comes with pybullet: pip install -e ".[a1]"')
 
 
 @pytest.fixture(scope="session")

@@ -1,5 +1,6 @@
-"""Tests that run a system tool skip on a machine without it, naming the Debian package
-to install, and fail under CI=true (tests/conftest.py: the `needs_tool` marker)."""
+"""Tests that run a system tool or import an optional package skip on a machine without it,
+naming what to install, and fail under CI=true (tests/conftest.py: the `needs_tool` and
+`needs_package` markers)."""
 
 import os
 import subprocess
@@ -38,3 +39,69 @@ def test_a_missing_tool_is_a_skip_naming_its_package_except_under_ci(tmp_path, t
     failed = pytest_run(CI="true")
     assert failed.returncode == 1, failed.stdout[-2000:]
     assert "CI=true and needs" in failed.stdout and f"apt-get install -y {package}" in failed.stdout
+
+
+#: Runs pytest with one top-level package hidden from the import system, as if not installed.
+HIDDEN_PACKAGE_PYTEST = """
+import importlib.machinery, sys
+import pytest
+hidden = sys.argv[1]
+
+class Hiding(importlib.machinery.PathFinder):
+    @classmethod
+    def find_spec(cls, name, path=None, target=None):
+        if name.partition(".")[0] == hidden:
+            return None
+        return super().find_spec(name, path, target)
+
+sys.meta_path = [Hiding if f is importlib.machinery.PathFinder else f for f in sys.meta_path]
+sys.exit(pytest.main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.parametrize(
+    "test, module, install",
+    [
+        (
+            "tests/gym/test_peers.py::test_pets_refuses_a_budget_within_its_random_exploration_"
+            "and_unknown_settings",
+            "mbrl",
+            "pip install --no-deps mbrl==0.2.0",
+        ),
+        (
+            "tests/gym/test_peers.py::test_the_peers_command_continues_a_run_from_its_checkpoint",
+            "stable_baselines3",
+            'pip install -e ".[peers]"',
+        ),
+    ],
+)
+def test_a_missing_package_is_a_skip_naming_its_install_except_under_ci(test, module, install):
+    environment = dict(os.environ)
+    environment.pop("CI", None)
+
+    def pytest_run(**extra):
+        return subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                HIDDEN_PACKAGE_PYTEST,
+                module,
+                "-q",
+                "-rsf",
+                "-p",
+                "no:cacheprovider",
+                test,
+            ],
+            cwd=ROOT,
+            env=environment | extra,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+
+    skipped = pytest_run()
+    assert skipped.returncode == 0, skipped.stdout[-2000:]
+    assert f"needs {module}: {install}" in skipped.stdout and " skipped" in skipped.stdout
+    failed = pytest_run(CI="true")
+    assert failed.returncode == 1, failed.stdout[-2000:]
+    assert f"CI=true and needs {module}: {install}" in failed.stdout

@@ -12,15 +12,8 @@ import numpy as np
 import pytest
 
 PEERS = Path(__file__).resolve().parents[2] / "benchmarks" / "peers.py"
-needs_stable_baselines = pytest.mark.skipif(
-    importlib.util.find_spec("stable_baselines3") is None,
-    reason="the [peers] extra is not installed",
-)
-needs_mbrl = pytest.mark.skipif(
-    importlib.util.find_spec("mbrl") is None,
-    reason="mbrl-lib is not installed (pip install --no-deps mbrl==0.2.0 beside the [peers] "
-    "extra, as benchmarks/peers_pets.py says)",
-)
+needs_stable_baselines = pytest.mark.needs_package("stable_baselines3")
+needs_mbrl = pytest.mark.needs_package("mbrl")
 #: Smaller than SB3's defaults, so that each algorithm learns and is evaluated in seconds.
 TINY = json.dumps(
     {
