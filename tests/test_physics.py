@@ -5,6 +5,7 @@ import pytest
 from pydrake.geometry import Role
 
 from drake_metaloco import robot
+from drake_metaloco.blocks.observation import ROLL
 from drake_metaloco.blocks.perturbations.friction import friction_in_force
 
 MASS_G = robot.total_mass() * 9.81
@@ -52,6 +53,30 @@ def test_impulse_push_moves_the_robot_and_it_recovers_standing(build):
     lateral_velocity = log.observations[:, 31]
     push_window = (log.times_s >= 2.0) & (log.times_s <= 2.3)
     assert np.max(np.abs(lateral_velocity[push_window])) > 0.1
+
+
+def test_a_15_n_side_push_tips_the_nominal_stance_over_but_not_a_spread_one():
+    """The reason the pushed expert walks in a spread stance: 15 N for 0.2 s (1.3 m/s
+    sideways) tips the robot standing on its nominal pose over, and not with its hip rolls
+    turned 0.15 rad outward (2.4 cm more on each side)."""
+    from drake_metaloco.blocks.controllers.simple import StandController
+    from drake_metaloco.diagram import MakeScenarioDiagram
+    from drake_metaloco.episode import EpisodeRunner
+    from drake_metaloco.robots import robot_description
+    from drake_metaloco.scenario import load_scenario
+
+    spotmicro = robot_description("spotmicro")
+    push = "pushes: [{start_s: 0.5, duration_s: 0.2, force_N: [0.0, 15.0, 0.0]}]"
+
+    def largest_roll(pose) -> float:
+        systems = MakeScenarioDiagram(
+            load_scenario("default", text=push), StandController(nominal_joint_positions=pose)
+        )
+        log = EpisodeRunner(systems).run(duration_s=1.5, stop_on_fall=False)
+        return float(np.max(np.abs(log.observations[:, ROLL])))
+
+    assert largest_roll(spotmicro.nominal_joint_positions()) > np.pi / 2  # on its side
+    assert largest_roll(spotmicro.spread_stance(0.15, 0.0)) < 0.15
 
 
 def test_scheduled_friction_is_the_friction_in_force(build):

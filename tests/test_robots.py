@@ -28,7 +28,7 @@ from drake_metaloco.blocks.observation import (
     observation_names,
     reward_indices,
 )
-from drake_metaloco.blocks.plant import AddRobot, add_robot_model, foot_spheres
+from drake_metaloco.blocks.plant import AddRobot, add_robot_model, foot_positions, foot_spheres
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
 from drake_metaloco.robots import (
@@ -213,27 +213,32 @@ def test_the_mirrored_pose_puts_each_foot_at_the_mirror_image_of_the_other_side_
     """The sign rule checked against the model's kinematics: the feet of the mirrored
     joint angles are the feet of the angles reflected through the sagittal plane."""
     plant, scene_graph = _plant(robot)
-    context = plant.CreateDefaultContext()
-    spheres = foot_spheres(plant, scene_graph, robot)
     low, high = robot.action_limits()
-
-    def feet(angles):
-        for name, angle in zip(robot.model_joint_names, angles, strict=True):
-            plant.GetJointByName(name).set_angle(context, angle)
-        return {
-            leg.name: plant.CalcPointsPositions(
-                context,
-                plant.GetBodyByName(leg.foot_body).body_frame(),
-                center,
-                plant.world_frame(),
-            ).ravel()
-            for leg, (center, _) in zip(robot.legs, spheres, strict=True)
-        }
-
     angles = np.random.default_rng(1).uniform(low, high)
-    original, mirrored = feet(angles), feet(robot.mirrored_joint_positions(angles))
-    for leg, position in original.items():
-        np.testing.assert_allclose(mirrored[mirrored_name(leg)], position * [1, -1, 1], atol=1e-9)
+    original = foot_positions(plant, scene_graph, robot, angles)
+    mirrored = foot_positions(plant, scene_graph, robot, robot.mirrored_joint_positions(angles))
+    for index, leg in enumerate(robot.leg_names):
+        mirror = robot.leg_names.index(mirrored_name(leg))
+        np.testing.assert_allclose(mirrored[mirror], original[index] * [1, -1, 1], atol=1e-9)
+
+
+def test_a_spread_stance_moves_every_foot_outward_forward_or_back_and_lowers_it(robot):
+    """The sign rule of `spread_stance` checked against the model's kinematics."""
+    plant, scene_graph = _plant(robot)
+    nominal = foot_positions(plant, scene_graph, robot)
+    sideways = foot_positions(plant, scene_graph, robot, robot.spread_stance(0.15, 0.0))
+    lengthways = foot_positions(plant, scene_graph, robot, robot.spread_stance(0.0, 0.1))
+    for index, leg in enumerate(robot.legs):
+        outward = 1.0 if leg.side == "left" else -1.0
+        forward = 1.0 if leg.end == "front" else -1.0
+        assert outward * (sideways[index, 1] - nominal[index, 1]) > 0.015  # m
+        assert abs(sideways[index, 0] - nominal[index, 0]) < 1e-9
+        assert forward * (lengthways[index, 0] - nominal[index, 0]) > 0.01
+        assert abs(lengthways[index, 1] - nominal[index, 1]) < 0.01  # the hip's sideways offset
+        # Either turn raises the foot towards the hip: the stance is lower.
+        assert sideways[index, 2] > nominal[index, 2] and lengthways[index, 2] > nominal[index, 2]
+    pose = robot.spread_stance(0.1, 0.0, pose=robot.spread_stance(0.05, 0.1))
+    np.testing.assert_allclose(pose, robot.spread_stance(0.15, 0.1))
 
 
 # Stances ---------------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import resources
 
 import numpy as np
@@ -229,23 +230,41 @@ def foot_spheres(
     return spheres
 
 
+def foot_positions(
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    robot: RobotDescription,
+    joint_positions: Sequence[float] | None = None,
+) -> np.ndarray:
+    """(legs, 3): the centre of each leg's foot sphere in the base frame, in leg order, at
+    `joint_positions` (default the nominal pose), by the plant's kinematics."""
+    angles = robot.nominal_joint_positions() if joint_positions is None else joint_positions
+    context = plant.CreateDefaultContext()
+    for name, angle in zip(robot.model_joint_names, angles, strict=True):
+        plant.GetJointByName(name).set_angle(context, float(angle))
+    plant.SetFreeBodyPose(context, plant.GetBodyByName(robot.base_body), RigidTransform())
+    return np.array(
+        [
+            plant.CalcPointsPositions(
+                context,
+                plant.GetBodyByName(leg.foot_body).body_frame(),
+                center,
+                plant.world_frame(),
+            )[:, 0]
+            for leg, (center, _) in zip(
+                robot.legs, foot_spheres(plant, scene_graph, robot), strict=True
+            )
+        ]
+    )
+
+
 def standing_base_height(
     plant: MultibodyPlant, scene_graph: SceneGraph, robot: RobotDescription
 ) -> float:
     """The height of a level base at which the lowest foot of the nominal pose touches
     flat ground, by the plant's kinematics."""
-    context = plant.CreateDefaultContext()
-    for name, angle in zip(robot.model_joint_names, robot.nominal_joint_positions(), strict=True):
-        plant.GetJointByName(name).set_angle(context, angle)
-    plant.SetFreeBodyPose(context, plant.GetBodyByName(robot.base_body), RigidTransform())
-    heights = []
-    for leg, (center, radius) in zip(
-        robot.legs, foot_spheres(plant, scene_graph, robot), strict=True
-    ):
-        body = plant.GetBodyByName(leg.foot_body)
-        p_WF = plant.CalcPointsPositions(context, body.body_frame(), center, plant.world_frame())
-        heights.append(-float(p_WF[2, 0]) + radius)
-    return max(heights)
+    radii = [radius for _, radius in foot_spheres(plant, scene_graph, robot)]
+    return float(np.max(-foot_positions(plant, scene_graph, robot)[:, 2] + radii))
 
 
 def _set_model_friction(plant: MultibodyPlant, scene_graph: SceneGraph, mu: float) -> None:

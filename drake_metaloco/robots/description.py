@@ -271,6 +271,32 @@ class RobotDescription:
     def nominal_joint_positions(self) -> np.ndarray:
         return self.per_joint(self.nominal_leg_pose_rad)
 
+    def spread_stance(
+        self,
+        hip_roll_out_rad: float,
+        hip_pitch_out_rad: float,
+        pose: Sequence[float] | None = None,
+    ) -> np.ndarray:
+        """`pose` (default the nominal one) with every foot moved away from the body's
+        centre: each hip roll turned outward by `hip_roll_out_rad` and each hip pitch by
+        `hip_pitch_out_rad`, front feet forward and rear feet back. A wider, longer and
+        lower stance, which a push tips over less easily. The signs are those of joint axes
+        along the base's +x (hip roll) and +y (hip pitch), as in both robots' models."""
+        spread = self.nominal_joint_positions() if pose is None else np.array(pose, dtype=float)
+        if spread.shape != (self.num_joints,):
+            raise ValueError(f"a stance needs {self.num_joints} angles, got {spread.shape}")
+        if not {"hip_roll", "hip_pitch"} <= set(self.joint_types):
+            raise ValueError(
+                f"robot {self.name!r}: spreading a stance needs the joint types hip_roll and "
+                f"hip_pitch; its joint types: {', '.join(self.joint_types)}"
+            )
+        roll, pitch = self.joint_types.index("hip_roll"), self.joint_types.index("hip_pitch")
+        for index, leg in enumerate(self.legs):
+            first = index * self.joints_per_leg
+            spread[first + roll] += hip_roll_out_rad if leg.side == "left" else -hip_roll_out_rad
+            spread[first + pitch] += -hip_pitch_out_rad if leg.end == "front" else hip_pitch_out_rad
+        return spread
+
     def joint_position_lower_limits(self) -> np.ndarray:
         return self.per_joint(self.position_lower_limits_rad)
 

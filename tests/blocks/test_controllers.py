@@ -55,6 +55,39 @@ def test_a_learned_controller_takes_planner_options_from_its_name():
     assert (meta.adapter.config.inner_steps, meta.adapter.config.temperature) == (0, 0.5)
 
 
+def test_an_experts_stance_options_spread_the_box_it_plans_in():
+    from drake_metaloco.blocks.controllers import make_controller
+    from drake_metaloco.robots import robot_description
+
+    robot = robot_description("spotmicro")
+    plain = make_controller("expert:default_pushed")
+    spread = make_controller("expert:default_pushed?hip_roll_out=0.15&hip_pitch_out=0.1")
+    expected = robot.spread_stance(0.15, 0.1)
+    assert np.allclose(spread.config.nominal_joint_positions, expected)
+    assert spread.config.planner_options == plain.config.planner_options
+    lower, upper = spread.action_limits()
+    plain_lower, _ = plain.action_limits()
+    # Left hip rolls out (+), right ones out (-); front hip pitches forward (-), rear back (+).
+    assert np.allclose(lower - plain_lower, expected - robot.nominal_joint_positions())
+    assert np.allclose((lower + upper) / 2, expected)
+    only_roll = make_controller("expert:default_pushed?hip_roll_out=-0.05")
+    assert np.allclose(only_roll.config.nominal_joint_positions, robot.spread_stance(-0.05, 0.0))
+
+
+@pytest.mark.parametrize(
+    ("spec", "named"),
+    [
+        ("expert:default?hip_roll_out=0.31", "hip_roll_out must be within ±0.3 rad"),
+        ("expert:default?hip_pitch_out=wide", "stance option hip_pitch_out needs a finite number"),
+    ],
+)
+def test_a_bad_stance_option_is_refused_by_name(spec, named):
+    from drake_metaloco.blocks.controllers import ControllerError, make_controller
+
+    with pytest.raises(ControllerError, match=named):
+        make_controller(spec)
+
+
 @pytest.mark.parametrize(
     ("spec", "named"),
     [

@@ -6,9 +6,12 @@ Every controller is a System with input ports `observation` and
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 from pydrake.systems.framework import System
 
-from drake_metaloco.learning.planning.mpc_config import with_planner_overrides
+from drake_metaloco.learning.planning.mpc_config import MpcConfig, with_planner_overrides
 from drake_metaloco.learning.planning.options import PLANNER_OPTION_NAMES
 from drake_metaloco.learning.settings import RecipeError, split_options, typed_option
 from drake_metaloco.robots import RobotDescription, robot_description
@@ -45,7 +48,7 @@ def controller_choices() -> str:
     return ", ".join(
         [
             *SIMPLE_CONTROLLERS,
-            "expert:NAME|PATH[?PLANNER_OPTION=VALUE&...]",
+            "expert:NAME|PATH[?PLANNER_OR_STANCE_OPTION=VALUE&...]",
             "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...]",
             f"{ANY_LEG}[?four_legged=LEG&DETECTOR_OR_PLANNER_OPTION=VALUE&...]",
         ]
@@ -77,9 +80,42 @@ def make_controller(
     raise ControllerError(f"unknown controller {spec!r}; valid controllers: {controller_choices()}")
 
 
+#: A learned controller's `?KEY=VALUE` over where its four-legged box is centred: the
+#: centre's feet spread outward (`RobotDescription.spread_stance`), in rad.
+STANCE_OPTION_NAMES = ("hip_roll_out", "hip_pitch_out")
+#: The most a stance option may turn a joint (rad): past it the box leaves the stance the
+#: forward model was trained around by more than three times the box's own half-width.
+MAX_STANCE_SPREAD_RAD = 0.3
+
+
+def with_stance_overrides(
+    config: MpcConfig, overrides: dict[str, Any], robot: RobotDescription
+) -> MpcConfig:
+    """`config` with its box centre (its `nominal_joint_positions`, default the robot's
+    nominal pose) spread by `hip_roll_out` and `hip_pitch_out` (rad, 0 where not given); a
+    RecipeError naming the option where a value is not a number in
+    ±`MAX_STANCE_SPREAD_RAD`."""
+    if not overrides:
+        return config
+    spread = {}
+    for name in STANCE_OPTION_NAMES:
+        value = typed_option("stance option", name, overrides.get(name, 0.0), 0.0)
+        if abs(value) > MAX_STANCE_SPREAD_RAD:
+            raise RecipeError(
+                f"stance option {name} must be within ±{MAX_STANCE_SPREAD_RAD} rad, got {value}"
+            )
+        spread[name] = value
+    centre = robot.spread_stance(
+        spread["hip_roll_out"], spread["hip_pitch_out"], config.nominal_joint_positions
+    )
+    return dataclasses.replace(config, nominal_joint_positions=tuple(float(v) for v in centre))
+
+
 def _make_expert(spec: str, *, device: str, robot: RobotDescription) -> System:
-    """`NAME|PATH`, optionally `?option=value&...` over its planner: `planner` and the
-    planner's options, e.g. `expert:default?planner=icem&population=200&horizon=20`."""
+    """`NAME|PATH`, optionally `?option=value&...` over its planner (`planner` and the
+    planner's options) and its box's centre (`STANCE_OPTION_NAMES`), e.g.
+    `expert:default?planner=icem&population=200&horizon=20` or
+    `expert:default_pushed?hip_roll_out=0.15&hip_pitch_out=0.1`."""
     from drake_metaloco.blocks.controllers.mpc import (
         EXPERT_MODEL_FILE,
         MpcController,
@@ -89,16 +125,19 @@ def _make_expert(spec: str, *, device: str, robot: RobotDescription) -> System:
     )
 
     name_or_path, _, query = spec.partition("?")
-    planner_overrides, rest = split_options(query, PLANNER_OPTION_NAMES)
+    stance_overrides, rest = split_options(query, STANCE_OPTION_NAMES)
+    planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad expert option {rest[0]!r}; options are KEY=VALUE with KEY one of "
-            f"{', '.join(PLANNER_OPTION_NAMES)}"
+            f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or "
+            f"{', '.join(STANCE_OPTION_NAMES)} (the box centre's)"
         )
 
     def build(directory):
         model, config = load_expert(directory, device=device, robot=robot)
         config = with_planner_overrides(config, planner_overrides)
+        config = with_stance_overrides(config, stance_overrides, robot)
         return MpcController(model, config, device=device, robot=robot)
 
     return _load_learned(
@@ -112,7 +151,6 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     (`LegLossDetectorConfig`, e.g. `confirm_with_position=true`) and planner options over
     the experts' (default `ANY_LEG_PLANNER`), e.g. `any_leg?four_legged=rear_left&horizon=20`;
     the told experts are the SpotMicro's (another robot gets an error saying so)."""
-    import dataclasses
 
     from drake_metaloco.blocks.controllers.any_leg import (
         ANY_LEG_EXPERTS,
@@ -160,8 +198,6 @@ def _make_meta(spec: str, *, device: str, robot: RobotDescription) -> System:
     """`NAME|PATH`, optionally `?option=value&...` over the adapter's settings or the
     planner's (as for an expert; a name both have is the adapter's), e.g.
     `meta:four_conditions?inner_steps=0&choose_condition=false` (adaptation off)."""
-    import dataclasses
-
     from drake_metaloco.blocks.controllers.meta_adapter import (
         META_MODEL_FILE,
         load_meta_controller,

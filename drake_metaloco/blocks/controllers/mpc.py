@@ -131,13 +131,15 @@ class MpcController(JointTargetController):
             device=self._device,
         )
 
+    def action_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) of the box the MPC plans in, around its config's centre (before
+        a condition or a told loss picks another)."""
+        return _box(self._planner)
+
     def condition_action_limits(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(lower, upper) of the box the MPC plans in for each meta-training condition, or
         before and after the loss for an expert told of one (else empty)."""
-        return [
-            (planner.sampler.lower.cpu().numpy(), planner.sampler.upper.cpu().numpy())
-            for planner in self._condition_planners
-        ]
+        return [_box(planner) for planner in self._condition_planners]
 
     @property
     def model(self) -> ForwardModel:
@@ -257,3 +259,7 @@ def load_expert(
     except (ValueError, TypeError) as error:
         raise ValueError(f"{config_path}: {error}") from None
     return model, config
+
+
+def _box(planner: Planner) -> tuple[np.ndarray, np.ndarray]:
+    return planner.sampler.lower.cpu().numpy(), planner.sampler.upper.cpu().numpy()
