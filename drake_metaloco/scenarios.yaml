@@ -24,7 +24,7 @@ lateral_force:
 
 push:
   description: "Four lateral 10 N pushes of 0.2 s on the base, alternating sides."
-  controller: "expert:default_pushed"
+  controller: "expert:default_pushed?hip_roll_out=0.15&hip_pitch_out=0.1"
   pushes:
     - {start_s: 2.0, duration_s: 0.2, force_N: [0.0, 10.0, 0.0]}
     - {start_s: 4.0, duration_s: 0.2, force_N: [0.0, -10.0, 0.0]}

@@ -35,10 +35,30 @@ PUSH_DIRECTIONS = {
     "from the right": (0.0, 1.0),
     "from behind": (1.0, 0.0),
 }
-PUSH_ROWS = (
-    ("default expert", DEFAULT_EXPERT),
-    ("default expert fine-tuned on pushes", "expert:default_pushed"),
-)
+
+
+def push_rows() -> tuple[tuple[str, str], ...]:
+    """The `pushes` study's rows: (label, controller).
+
+    The push scenario's controller (`scenarios.yaml`) is the pushed expert planning in a
+    spread stance (`RobotDescription.spread_stance`), chosen on seeds 50-69 (not the
+    study's): one 15 N push of 0.2 s at 2-8 s, 10 episodes per cell. Hip rolls 0.15 rad out:
+    from either side 10 of 10 (0.0: 6 and 5 of 10), from behind 7 of 10; 0.25 rad: the
+    same, 0.7 m less in 10 s. Hip pitches 0.1 rad fore and aft as well: from behind 10 of
+    10 (0.1 rad the other way, feet drawn in: 2 of 10). Seeds 60-69 confirmed it: 19 or 20
+    of 20 from each side and from behind over 50-69. The other rows take it apart.
+    """
+    from drake_metaloco.scenario import load_scenario
+
+    pushed = load_scenario("push").controller
+    expert, _, stance = pushed.partition("?")
+    return (
+        ("default expert", DEFAULT_EXPERT),
+        ("default expert fine-tuned on pushes", expert),
+        ("default expert, spread stance", f"{DEFAULT_EXPERT}?{stance}"),
+        ("fine-tuned on pushes, hip rolls 0.15 rad out only", f"{expert}?hip_roll_out=0.15"),
+        ("fine-tuned on pushes, spread stance (the push scenario's controller)", pushed),
+    )
 
 
 def single_push_text(direction: str) -> str:
@@ -54,7 +74,7 @@ def single_push_text(direction: str) -> str:
 
 def _push_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
     tasks = []
-    for label, controller in PUSH_ROWS:
+    for label, controller in push_rows():
         for s in seeds(seed, episodes):
             tasks.append(EpisodeTask(label, "push (4 × 10 N)", controller, "push", s))
             for direction in PUSH_DIRECTIONS:
@@ -68,7 +88,7 @@ def _push_columns() -> list[str]:
 
 
 def _push_report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
-    labels = [label for label, _ in PUSH_ROWS]
+    labels = [label for label, _ in push_rows()]
     columns = _push_columns()
     lines, summary = stats.grid_table(rows, labels, columns, "controller")
     low, high = PUSH_WINDOW_S

@@ -130,11 +130,28 @@ def test_the_experts_must_cover_every_leg_and_be_told_of_a_loss():
         ("any_leg?confirm_with_position=maybe", "confirm_with_position needs true or false"),
         ("any_leg?moved_target_rad=-1", "moved_target_rad must be > 0"),
         ("any_leg?still_velocity_rad_s=NaN", "still_velocity_rad_s needs a finite number"),
+        ("any_leg?hip_pitch_out=1", "hip_pitch_out must be within ±0.3 rad"),
     ],
 )
 def test_bad_any_leg_options_are_refused_by_name(spec, message):
     with pytest.raises(ControllerError, match=message):
         make_controller(spec)
+
+
+def test_stance_options_spread_the_four_legged_box_and_leave_the_three_legged_ones():
+    plain = make_controller(f"any_leg?{TINY}").mpc
+    spread = make_controller(f"any_leg?{TINY}&hip_roll_out=0.1&hip_pitch_out=0.05").mpc
+
+    def centre(member) -> np.ndarray:
+        return ((member.planner.sampler.lower + member.planner.sampler.upper) / 2).numpy()
+
+    walking = centre(spread.member_for(_one_hot(None)))
+    np.testing.assert_allclose(walking, ROBOT.spread_stance(0.1, 0.05), atol=1e-6)
+    assert not np.allclose(walking, centre(plain.member_for(_one_hot(None))))
+    for leg in ROBOT.leg_names:
+        np.testing.assert_array_equal(
+            centre(spread.member_for(_one_hot(leg))), centre(plain.member_for(_one_hot(leg)))
+        )
 
 
 def test_in_a_scenario_the_loss_is_found_at_once_and_never_on_four_legs():

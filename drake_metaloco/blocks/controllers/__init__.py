@@ -50,7 +50,7 @@ def controller_choices() -> str:
             *SIMPLE_CONTROLLERS,
             "expert:NAME|PATH[?PLANNER_OR_STANCE_OPTION=VALUE&...]",
             "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...]",
-            f"{ANY_LEG}[?four_legged=LEG&DETECTOR_OR_PLANNER_OPTION=VALUE&...]",
+            f"{ANY_LEG}[?four_legged=LEG&DETECTOR_PLANNER_OR_STANCE_OPTION=VALUE&...]",
         ]
     )
 
@@ -148,8 +148,9 @@ def _make_expert(spec: str, *, device: str, robot: RobotDescription) -> System:
 def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System:
     """The shipped told experts behind the loss detector, with `?four_legged=LEG` (whose
     four-legged gait walks before a loss), the detector's settings
-    (`LegLossDetectorConfig`, e.g. `confirm_with_position=true`) and planner options over
-    the experts' (default `ANY_LEG_PLANNER`), e.g. `any_leg?four_legged=rear_left&horizon=20`;
+    (`LegLossDetectorConfig`, e.g. `confirm_with_position=true`), planner options over
+    the experts' (default `ANY_LEG_PLANNER`) and stance options over their four-legged box
+    (`STANCE_OPTION_NAMES`), e.g. `any_leg?four_legged=rear_left&horizon=20`;
     the told experts are the SpotMicro's (another robot gets an error saying so)."""
 
     from drake_metaloco.blocks.controllers.any_leg import (
@@ -164,12 +165,14 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     detector_defaults = LegLossDetectorConfig()
     detector_keys = tuple(field.name for field in dataclasses.fields(LegLossDetectorConfig))
     chosen, rest = split_options(query, ("four_legged", *detector_keys))
+    stance_overrides, rest = split_options("&".join(rest), STANCE_OPTION_NAMES)
     planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad {ANY_LEG} option {rest[0]!r}; options are KEY=VALUE with KEY four_legged, "
-            f"one of {', '.join(detector_keys)} (the detector's) or one of "
-            f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's)"
+            f"one of {', '.join(detector_keys)} (the detector's), "
+            f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or "
+            f"{', '.join(STANCE_OPTION_NAMES)} (the four-legged box centre's)"
         )
     four_legged = str(chosen.pop("four_legged", ANY_LEG_FOUR_LEGGED))
     try:
@@ -185,12 +188,12 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     try:
         for leg, name in ANY_LEG_EXPERTS.items():
             model, config = load_expert(resolve_expert(name), device=device, robot=robot)
-            overrides = ANY_LEG_PLANNER | planner_overrides
-            experts[leg] = (model, with_planner_overrides(config, overrides))
+            config = with_planner_overrides(config, ANY_LEG_PLANNER | planner_overrides)
+            experts[leg] = (model, with_stance_overrides(config, stance_overrides, robot))
         return LegLossController(
             experts, four_legged=four_legged, detector_config=detector, device=device, robot=robot
         )
-    except (ValueError, TypeError, FileNotFoundError) as error:
+    except (ValueError, TypeError, FileNotFoundError) as error:  # RecipeError too
         raise ControllerError(f"cannot build {ANY_LEG}: {error}") from None
 
 
