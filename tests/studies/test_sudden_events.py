@@ -35,6 +35,24 @@ def test_a_single_push_comes_from_its_side_at_a_time_drawn_in_2_to_8_s(direction
     assert all(force == pytest.approx(expected) for _, force in draws)
 
 
+def test_the_push_scenario_walks_in_the_spread_stance_and_its_rows_take_it_apart():
+    from drake_metaloco.programs.simulate import scenario_controller
+    from drake_metaloco.robots import robot_description
+    from drake_metaloco.studies.sudden_events import push_rows
+
+    controller = make_controller(scenario_controller(load_scenario("push")))
+    spread = robot_description("spotmicro").spread_stance(0.15, 0.1)
+    np.testing.assert_allclose(controller.config.nominal_joint_positions, spread)
+    rows = dict(push_rows())
+    assert rows["fine-tuned on pushes, spread stance (the push scenario's controller)"] == (
+        scenario_controller(load_scenario("push"))
+    )
+    nominal = make_controller(rows["default expert fine-tuned on pushes"])
+    assert nominal.config.nominal_joint_positions is None  # the robot's nominal pose
+    default_spread = make_controller(rows["default expert, spread stance"])
+    np.testing.assert_allclose(default_spread.config.nominal_joint_positions, spread)
+
+
 def test_the_late_leg_loss_is_drawn_over_1_to_8_s():
     times = {late_leg_loss_time_s(seed) for seed in range(10_000, 10_100)}
     assert min(times) >= 1.0 and max(times) <= 8.0 and len(times) > 40
