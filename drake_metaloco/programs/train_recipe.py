@@ -73,7 +73,7 @@ class TrainingConfig:
             )
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return dataclasses.asdict(self) | {"mpc": self.mpc.to_dict()}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainingConfig:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from drake_metaloco.blocks.controllers.any_leg import ANY_LEG_PLANNER
+from drake_metaloco.blocks.controllers.any_leg import ANY_LEG_FASTER_RECOVERY, ANY_LEG_PLANNER
 from drake_metaloco.studies import stats
 from drake_metaloco.studies.plots import bar_plot, grouped_bar_plot, likelihood_plot
 from drake_metaloco.studies.registry import (
@@ -126,6 +126,12 @@ TOLD_ROWS = tuple(
         (
             f"told expert trained longer, {side}, iCEM 200 × 2 × H 15",
             f"expert:leg_loss_{leg}_long{TOLD_PLANNER_H15}",
+            (leg,),
+        ),
+        (
+            f"told expert trained longer, {side}, iCEM 200 × 2 × H 15, "
+            "accelerating twice as fast after the loss",
+            f"expert:leg_loss_{leg}_long{TOLD_PLANNER_H15}&{ANY_LEG_FASTER_RECOVERY}",
             (leg,),
         ),
     )

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from drake_metaloco.blocks.controllers import ControllerError, make_controller
-from drake_metaloco.blocks.controllers.any_leg import LegLossMpc
+from drake_metaloco.blocks.controllers.any_leg import ANY_LEG_FASTER_RECOVERY, LegLossMpc
 from drake_metaloco.blocks.controllers.mpc import load_expert, resolve_expert
 from drake_metaloco.blocks.observation import action_mirror, observation_mirror
 from drake_metaloco.diagram import MakeScenarioDiagram
@@ -131,6 +131,7 @@ def test_the_experts_must_cover_every_leg_and_be_told_of_a_loss():
         ("any_leg?moved_target_rad=-1", "moved_target_rad must be > 0"),
         ("any_leg?still_velocity_rad_s=NaN", "still_velocity_rad_s needs a finite number"),
         ("any_leg?hip_pitch_out=1", "hip_pitch_out must be within ±0.3 rad"),
+        ("any_leg?acceleration_scale_after_loss=11", r"acceleration_scale_after_loss must be in"),
     ],
 )
 def test_bad_any_leg_options_are_refused_by_name(spec, message):
@@ -152,6 +153,22 @@ def test_stance_options_spread_the_four_legged_box_and_leave_the_three_legged_on
         np.testing.assert_array_equal(
             centre(spread.member_for(_one_hot(leg))), centre(plain.member_for(_one_hot(leg)))
         )
+
+
+def test_an_acceleration_scale_makes_its_targets_accelerate_faster_after_a_loss_only():
+    chosen = make_controller(f"any_leg?{TINY}&{ANY_LEG_FASTER_RECOVERY}").mpc
+    authors = make_controller(f"any_leg?{TINY}").mpc
+    for leg in [None, *ROBOT.leg_names]:
+        fast, plain = chosen.member_for(_one_hot(leg)), authors.member_for(_one_hot(leg))
+        scale = 1.0 if leg is None else 2.0  # walking on four legs: the authors' limits
+        assert torch.allclose(
+            fast.planner.sampler.max_acceleration, scale * plain.planner.sampler.max_acceleration
+        )
+        assert torch.allclose(
+            fast.planner.sampler.max_jerk, scale**2 * plain.planner.sampler.max_jerk
+        )
+        assert torch.equal(fast.planner.sampler.max_velocity, plain.planner.sampler.max_velocity)
+    assert float(plain.planner.sampler.max_acceleration[0]) == 80.0
 
 
 def test_in_a_scenario_the_loss_is_found_at_once_and_never_on_four_legs():

@@ -158,9 +158,9 @@ def test_an_unknown_controller_lists_every_kind():
         make_controller("walk")
     assert str(refused.value).endswith(
         "valid controllers: stand, random, random_unconstrained, "
-        "expert:NAME|PATH[?PLANNER_OR_STANCE_OPTION=VALUE&...], "
+        "expert:NAME|PATH[?PLANNER_OR_MPC_OPTION=VALUE&...], "
         "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...], "
-        "any_leg[?four_legged=LEG&DETECTOR_PLANNER_OR_STANCE_OPTION=VALUE&...]"
+        "any_leg[?four_legged=LEG&DETECTOR_PLANNER_OR_MPC_OPTION=VALUE&...]"
     )
 
 

@@ -48,8 +48,8 @@ def test_an_unknown_option_lists_the_options_of_its_kind():
         make_controller("expert:default?bogus=1")
     assert str(refused.value) == (
         "bad expert option 'bogus=1'; options are KEY=VALUE with KEY one of "
-        f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or hip_roll_out, hip_pitch_out "
-        "(the box centre's)"
+        f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or hip_roll_out, hip_pitch_out, "
+        "acceleration_scale_after_loss (the box centre's, the recovery's)"
     )
     with pytest.raises(ControllerError) as refused:
         make_controller("meta:three_legs?bogus=1")

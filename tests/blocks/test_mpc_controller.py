@@ -16,10 +16,14 @@ from drake_metaloco.learning.planning.mpc_config import MpcConfig
 from drake_metaloco.robots import robot_description
 
 
-def _plan_once(mpc, adapted=None, amputated=None):
-    """The MPC's first action, standing still at the nominal pose."""
+def _plan_once(mpc, adapted=None, amputated=None, joint_positions=None):
+    """The MPC's first action from a still observation: every entry 0 but the joint
+    positions (default 0 too), which its action history starts from."""
     context = mpc.CreateDefaultContext()
-    mpc.GetInputPort("observation").FixValue(context, np.zeros(len(observation_names(mpc.robot))))
+    observation = np.zeros(len(observation_names(mpc.robot)))
+    if joint_positions is not None:
+        observation[: mpc.robot.num_joints] = joint_positions
+    mpc.GetInputPort("observation").FixValue(context, observation)
     mpc.GetInputPort("commanded_forward_velocity").FixValue(context, [0.5])
     if adapted is not None:
         mpc.GetInputPort("adapted_model").FixValue(context, AbstractValue.Make(adapted))
@@ -53,6 +57,49 @@ def test_a_told_expert_plans_in_the_stance_after_the_loss_once_told():
     walking, told = _plan_once(expert, amputated=0.0)[0], _plan_once(expert, amputated=1.0)[0]
     assert _inside(walking, before) and _inside(told, after)
     assert not np.allclose(walking, told)
+
+
+def test_told_of_the_loss_it_moves_faster_by_its_acceleration_scale_and_only_then():
+    """At rest, one step's move is bounded by the acceleration limit: a·dt² (0.032 rad at
+    the authors' 80 rad/s²). `acceleration_scale_after_loss` scales it once told, not
+    before. The history rests where the boxes before and after the loss overlap."""
+    one_step = 80.0 * 0.02**2
+    moves = {}
+    for scale in (1, 2):
+        expert = make_controller(
+            "expert:leg_loss_front_right?population=20&horizon=4"
+            f"&acceleration_scale_after_loss={scale}"
+        )
+        (low, high), (told_low, told_high) = expert.condition_action_limits()
+        low, high = np.maximum(low, told_low), np.minimum(high, told_high)
+        assert np.all(low < high)
+        rest = (low + high) / 2
+        for amputated in (0.0, 1.0):
+            context = expert.CreateDefaultContext()
+            context.get_mutable_discrete_state(0).set_value(np.tile(rest, 3))
+            expert.GetInputPort("observation").FixValue(context, np.zeros(34))
+            expert.GetInputPort("commanded_forward_velocity").FixValue(context, [0.5])
+            expert.GetInputPort("amputated").FixValue(context, [amputated])
+            Simulator(expert, context).AdvanceTo(1e-9)
+            action = expert.GetOutputPort("desired_joint_positions").Eval(context)
+            moves[scale, amputated] = np.abs(action - rest).max()
+    assert moves[1, 0.0] <= one_step + 1e-6 and moves[2, 0.0] <= one_step + 1e-6
+    assert moves[1, 1.0] <= one_step + 1e-6 < moves[2, 1.0] <= 2 * one_step + 1e-6
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("expert:leg_loss_front_right?acceleration_scale_after_loss=0.5", r"in \[1, 10\]"),
+        ("expert:leg_loss_front_right?acceleration_scale_after_loss=fast", "needs a finite number"),
+        ("expert:default?acceleration_scale_after_loss=2", "for an expert told of a loss"),
+    ],
+)
+def test_a_bad_acceleration_scale_is_refused_by_name(spec, message):
+    from drake_metaloco.blocks.controllers import ControllerError
+
+    with pytest.raises(ControllerError, match=message):
+        make_controller(spec)
 
 
 def test_the_mpcs_diagnostics_give_its_step_time_and_budget():

@@ -33,6 +33,20 @@ def test_each_field_is_checked_and_named_with_the_callers_place():
         assert getattr(MpcConfig.from_dict({name: 0.5}), name) == 0.5
 
 
+def test_after_a_loss_the_box_is_the_stance_and_the_limits_scale_by_at_least_one():
+    stance = tuple(np.linspace(-0.5, 0.5, 12))
+    config = MpcConfig.from_dict({"stance_after_loss": stance, "acceleration_scale_after_loss": 2})
+    after = config.after_loss()
+    assert after.nominal_joint_positions == stance and config.nominal_joint_positions is None
+    assert (after.max_velocity, after.max_acceleration, after.max_jerk) == (8.0, 160.0, 32000.0)
+    assert MpcConfig.from_dict({"stance_after_loss": stance}).after_loss().max_jerk == 8000.0
+    for scale in (0.5, 10.5):
+        with pytest.raises(ValueError, match=r"mpc\.acceleration_scale_after_loss must be in"):
+            MpcConfig.from_dict({"acceleration_scale_after_loss": scale})
+    with pytest.raises(ValueError, match="not told of a loss"):
+        MpcConfig().after_loss()
+
+
 @pytest.mark.parametrize("half_range", [[0.1, 0.0, 0.2], [0.1, math.inf, 0.2], ["a", "b", "c"]])
 def test_the_box_needs_a_positive_finite_half_width_per_joint_of_a_leg(half_range):
     with pytest.raises(ValueError, match="action_half_range needs 3 positive numbers"):

@@ -11,7 +11,11 @@ from typing import Any
 
 from pydrake.systems.framework import System
 
-from drake_metaloco.learning.planning.mpc_config import MpcConfig, with_planner_overrides
+from drake_metaloco.learning.planning.mpc_config import (
+    MpcConfig,
+    check_acceleration_scale,
+    with_planner_overrides,
+)
 from drake_metaloco.learning.planning.options import PLANNER_OPTION_NAMES
 from drake_metaloco.learning.settings import RecipeError, split_options, typed_option
 from drake_metaloco.robots import RobotDescription, robot_description
@@ -48,9 +52,9 @@ def controller_choices() -> str:
     return ", ".join(
         [
             *SIMPLE_CONTROLLERS,
-            "expert:NAME|PATH[?PLANNER_OR_STANCE_OPTION=VALUE&...]",
+            "expert:NAME|PATH[?PLANNER_OR_MPC_OPTION=VALUE&...]",
             "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...]",
-            f"{ANY_LEG}[?four_legged=LEG&DETECTOR_PLANNER_OR_STANCE_OPTION=VALUE&...]",
+            f"{ANY_LEG}[?four_legged=LEG&DETECTOR_PLANNER_OR_MPC_OPTION=VALUE&...]",
         ]
     )
 
@@ -83,6 +87,10 @@ def make_controller(
 #: A learned controller's `?KEY=VALUE` over where its four-legged box is centred: the
 #: centre's feet spread outward (`RobotDescription.spread_stance`), in rad.
 STANCE_OPTION_NAMES = ("hip_roll_out", "hip_pitch_out")
+#: An expert told of a loss: `?acceleration_scale_after_loss=2` (`MpcConfig`'s).
+AFTER_LOSS_OPTION = "acceleration_scale_after_loss"
+#: The options over an expert's MPC settings besides its planner's.
+MPC_OPTION_NAMES = (*STANCE_OPTION_NAMES, AFTER_LOSS_OPTION)
 #: The most a stance option may turn a joint (rad): past it the box leaves the stance the
 #: forward model was trained around by more than three times the box's own half-width.
 MAX_STANCE_SPREAD_RAD = 0.3
@@ -111,6 +119,26 @@ def with_stance_overrides(
     return dataclasses.replace(config, nominal_joint_positions=tuple(float(v) for v in centre))
 
 
+def with_mpc_overrides(
+    config: MpcConfig, overrides: dict[str, Any], robot: RobotDescription
+) -> MpcConfig:
+    """`config` with the stance options (`with_stance_overrides`) and
+    `acceleration_scale_after_loss` of `overrides`; a RecipeError naming the option where a
+    value is wrong, or where the scale is given to an expert not told of a loss."""
+    stance = {name: overrides[name] for name in STANCE_OPTION_NAMES if name in overrides}
+    config = with_stance_overrides(config, stance, robot)
+    if AFTER_LOSS_OPTION not in overrides:
+        return config
+    scale = typed_option("option", AFTER_LOSS_OPTION, overrides[AFTER_LOSS_OPTION], 1.0)
+    check_acceleration_scale(scale, f"option {AFTER_LOSS_OPTION}")
+    if config.stance_after_loss is None:
+        raise RecipeError(
+            f"option {AFTER_LOSS_OPTION} is for an expert told of a loss (one with "
+            "stance_after_loss); this one is not"
+        )
+    return dataclasses.replace(config, acceleration_scale_after_loss=scale)
+
+
 def _make_expert(spec: str, *, device: str, robot: RobotDescription) -> System:
     """`NAME|PATH`, optionally `?option=value&...` over its planner (`planner` and the
     planner's options) and its box's centre (`STANCE_OPTION_NAMES`), e.g.
@@ -125,19 +153,19 @@ def _make_expert(spec: str, *, device: str, robot: RobotDescription) -> System:
     )
 
     name_or_path, _, query = spec.partition("?")
-    stance_overrides, rest = split_options(query, STANCE_OPTION_NAMES)
+    mpc_overrides, rest = split_options(query, MPC_OPTION_NAMES)
     planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad expert option {rest[0]!r}; options are KEY=VALUE with KEY one of "
             f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or "
-            f"{', '.join(STANCE_OPTION_NAMES)} (the box centre's)"
+            f"{', '.join(MPC_OPTION_NAMES)} (the box centre's, the recovery's)"
         )
 
     def build(directory):
         model, config = load_expert(directory, device=device, robot=robot)
         config = with_planner_overrides(config, planner_overrides)
-        config = with_stance_overrides(config, stance_overrides, robot)
+        config = with_mpc_overrides(config, mpc_overrides, robot)
         return MpcController(model, config, device=device, robot=robot)
 
     return _load_learned(
@@ -165,14 +193,14 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     detector_defaults = LegLossDetectorConfig()
     detector_keys = tuple(field.name for field in dataclasses.fields(LegLossDetectorConfig))
     chosen, rest = split_options(query, ("four_legged", *detector_keys))
-    stance_overrides, rest = split_options("&".join(rest), STANCE_OPTION_NAMES)
+    mpc_overrides, rest = split_options("&".join(rest), MPC_OPTION_NAMES)
     planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad {ANY_LEG} option {rest[0]!r}; options are KEY=VALUE with KEY four_legged, "
             f"one of {', '.join(detector_keys)} (the detector's), "
             f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or "
-            f"{', '.join(STANCE_OPTION_NAMES)} (the four-legged box centre's)"
+            f"{', '.join(MPC_OPTION_NAMES)} (the four-legged box centre's, the recovery's)"
         )
     four_legged = str(chosen.pop("four_legged", ANY_LEG_FOUR_LEGGED))
     try:
@@ -189,7 +217,7 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
         for leg, name in ANY_LEG_EXPERTS.items():
             model, config = load_expert(resolve_expert(name), device=device, robot=robot)
             config = with_planner_overrides(config, ANY_LEG_PLANNER | planner_overrides)
-            experts[leg] = (model, with_stance_overrides(config, stance_overrides, robot))
+            experts[leg] = (model, with_mpc_overrides(config, mpc_overrides, robot))
         return LegLossController(
             experts, four_legged=four_legged, detector_config=detector, device=device, robot=robot
         )

@@ -39,6 +39,13 @@ ANY_LEG_FOUR_LEGGED = "front_right"
 #: The told experts' planner, iCEM 200 × 2 × H 15 (chosen on seeds 50-59; the study rows
 #: of `studies.sudden_events` use it as `TOLD_PLANNER_H15`).
 ANY_LEG_PLANNER = {"population": 200, "iterations": 2, "horizon": 15}
+#: `?acceleration_scale_after_loss=2`: after the loss the told experts' targets accelerate
+#: twice as fast (jerk four times), their speed limit kept. On seeds 50-79
+#: (`late_leg_loss_time_s`, not the studies'), front right lost mid-walk: 28 of 30 survived
+#: against 23 of 30 at the authors' limits (the speed limit 1.5 times as well: 16 of 20 on
+#: 60-79); a rear right missing from the start: 7 to 9 of 10 on 50-59 at scales 1 to 3.
+#: Not yet the default: the studies' any_leg rows were measured without it.
+ANY_LEG_FASTER_RECOVERY = "acceleration_scale_after_loss=2"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,23 +98,20 @@ class LegLossMpc(JointTargetController):
         self._observation_mirror = observation_mirror(robot)
         self._action_mirror = action_mirror(robot)
 
-        def planner(model: ForwardModel, config: MpcConfig, center) -> Planner:
+        def planner(model: ForwardModel, config: MpcConfig) -> Planner:
             return make_mpc_planner(
                 model.to(self._device).eval(),
                 config,
-                *robot.action_limits(config.action_half_range, center),
+                *robot.action_limits(config.action_half_range, config.nominal_joint_positions),
                 indices=reward_indices(robot),
                 device=self._device,
             )
 
         after_loss = {
-            leg: planner(model, config, config.stance_after_loss)
-            for leg, (model, config) in experts.items()
+            leg: planner(model, config.after_loss()) for leg, (model, config) in experts.items()
         }
         model, config = experts[four_legged]
-        self._four_legged = _Member(
-            four_legged, planner(model, config, config.nominal_joint_positions), False
-        )
+        self._four_legged = _Member(four_legged, planner(model, config), False)
         self._members = []
         for leg in robot.leg_names:
             source = leg if leg in experts else mirrored_name(leg)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -85,7 +86,7 @@ class MpcController(JointTargetController):
         # An adaptive MPC copies the adapted weights into a working copy at every step.
         self._model = (_copy_of(model) if adaptive else model).to(device).eval()
         centers = self._declare_condition_input(condition_centers)
-        self._planner = self._make_planner(config.nominal_joint_positions)
+        self._planner = self._make_planner(config)
         self._condition_planners = self._planners_by_condition(centers)
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make(None))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
@@ -111,22 +112,28 @@ class MpcController(JointTargetController):
 
     def _planners_by_condition(self, centers: list[tuple[float, ...] | None]) -> list[Planner]:
         """One planner per condition index, in the box around its centre (None: the
-        config's); conditions with the same centre share one planner (and the model)."""
-        nominal = self._config.nominal_joint_positions
-        by_center = {nominal: self._planner}
+        config's), an expert told of a loss with its `after_loss` limits from index 1;
+        conditions with the same settings share one planner (and the model)."""
+        by_settings = {_planner_key(self._config): self._planner}
         planners = []
-        for center in centers:
-            center = nominal if center is None else tuple(center)
-            if center not in by_center:
-                by_center[center] = self._make_planner(center)
-            planners.append(by_center[center])
+        for index, center in enumerate(centers):
+            if self._amputated_port is not None and index == 1:
+                config = self._config.after_loss()
+            elif center is None:
+                config = self._config
+            else:
+                config = dataclasses.replace(self._config, nominal_joint_positions=tuple(center))
+            key = _planner_key(config)
+            if key not in by_settings:
+                by_settings[key] = self._make_planner(config)
+            planners.append(by_settings[key])
         return planners
 
-    def _make_planner(self, center: tuple[float, ...] | None) -> Planner:
+    def _make_planner(self, config: MpcConfig) -> Planner:
         return make_mpc_planner(
             self._model,
-            self._config,
-            *self.robot.action_limits(self._config.action_half_range, center),
+            config,
+            *self.robot.action_limits(config.action_half_range, config.nominal_joint_positions),
             indices=reward_indices(self.robot),
             device=self._device,
         )
@@ -263,3 +270,8 @@ def load_expert(
 
 def _box(planner: Planner) -> tuple[np.ndarray, np.ndarray]:
     return planner.sampler.lower.cpu().numpy(), planner.sampler.upper.cpu().numpy()
+
+
+def _planner_key(config: MpcConfig) -> tuple:
+    """What makes two planners of one model differ: the box centre and the limits."""
+    return (config.nominal_joint_positions, config.max_acceleration, config.max_jerk)

@@ -68,9 +68,32 @@ class MpcConfig:
     # expert that is told of the loss (the MPC block's `amputated` input): it walks in
     # the nominal pose until then. None: one box throughout.
     stance_after_loss: tuple[float, ...] | None = None
+    # After that loss, the joint targets may accelerate this many times faster (their jerk
+    # by its square), to reach the new stance sooner; their speed limit, the servos',
+    # stays. At least 1: below it the jerk limit could not stop an acceleration
+    # (`sampling.py`).
+    acceleration_scale_after_loss: float = 1.0
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        values = dataclasses.asdict(self)
+        # Written only where it changes something: the settings saved before it read the same.
+        if values["acceleration_scale_after_loss"] == 1.0:
+            del values["acceleration_scale_after_loss"]
+        return values
+
+    def after_loss(self) -> MpcConfig:
+        """The settings an expert told of a loss plans with once it is told: the box
+        around `stance_after_loss`, the acceleration and jerk limits scaled by
+        `acceleration_scale_after_loss`."""
+        if self.stance_after_loss is None:
+            raise ValueError("these settings have no stance_after_loss: not told of a loss")
+        scale = self.acceleration_scale_after_loss
+        return dataclasses.replace(
+            self,
+            nominal_joint_positions=self.stance_after_loss,
+            max_acceleration=self.max_acceleration * scale,
+            max_jerk=self.max_jerk * scale**2,
+        )
 
     @classmethod
     def from_dict(
@@ -108,11 +131,24 @@ class MpcConfig:
         for name in ("control_period_s", "max_velocity", "max_acceleration", "max_jerk"):
             if name in values:
                 check_range(values[name], f"{where}.{name}", 0.0, math.inf, above_low=True)
+        if "acceleration_scale_after_loss" in values:
+            name = f"{where}.acceleration_scale_after_loss"
+            check_acceleration_scale(values["acceleration_scale_after_loss"], name)
         planner = values.get("planner", DEFAULT_PLANNER)
         if "planner_options" not in values:
             values["planner_options"] = planner_budget(planner)
         values["planner_options"] = checked_planner_options(planner, values["planner_options"])
         return cls(**values)
+
+
+#: The largest `acceleration_scale_after_loss`: at 10 times the authors' 80 rad/s² a
+#: target reaches the 8 rad/s speed limit within half a control step, so only that is left.
+MAX_ACCELERATION_SCALE_AFTER_LOSS = 10.0
+
+
+def check_acceleration_scale(value: Any, name: str = "mpc.acceleration_scale_after_loss") -> None:
+    """A RecipeError naming `name` unless `value` is in [1, 10]."""
+    check_range(value, name, 1.0, MAX_ACCELERATION_SCALE_AFTER_LOSS)
 
 
 def with_planner_overrides(config: MpcConfig, overrides: dict[str, Any]) -> MpcConfig:
