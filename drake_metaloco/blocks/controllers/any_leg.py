@@ -43,7 +43,8 @@ ANY_LEG_PLANNER = {"population": 200, "iterations": 2, "horizon": 15}
 #: twice as fast (jerk four times), their speed limit kept. On seeds 50-79
 #: (`late_leg_loss_time_s`, not the studies'), front right lost mid-walk: 28 of 30 survived
 #: against 23 of 30 at the authors' limits (the speed limit 1.5 times as well: 16 of 20 on
-#: 60-79); a rear right missing from the start: 7 to 9 of 10 on 50-59 at scales 1 to 3.
+#: 60-79); the rear left lost mid-walk: 20 of 20 either way (50-69); a rear right missing
+#: from the start: 7 to 9 of 10 on 50-59 at scales 1 to 3.
 #: Not yet the default: the studies' any_leg rows were measured without it.
 ANY_LEG_FASTER_RECOVERY = "acceleration_scale_after_loss=2"
 
