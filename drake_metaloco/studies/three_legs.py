@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from drake_metaloco.blocks.controllers import ANY_LEG
+from drake_metaloco.blocks.controllers.any_leg import ANY_LEG_FASTER_RECOVERY
 from drake_metaloco.robots import robot_description
 from drake_metaloco.studies.paper import PAPER_ANY_LEG, PAPER_LEG_LOSS, PAPER_THREE_LEGS
 from drake_metaloco.studies.plots import (
@@ -233,6 +234,13 @@ LEG_LOSS_ROWS = (
     (LEG_LOSS_LABEL, META_THREE_LEGS, LEGS),
     (ANY_LEG_LABEL, ANY_LEG_CONTROLLER, LEGS),
 )
+#: `any_leg` with its told experts accelerating twice as fast after the loss (not yet its
+#: default; `ANY_LEG_FASTER_RECOVERY`).
+ANY_LEG_FASTER_ROW = (
+    f"{ANY_LEG_LABEL}, accelerating twice as fast after the loss",
+    f"{ANY_LEG_CONTROLLER}?{ANY_LEG_FASTER_RECOVERY}",
+    LEGS,
+)
 #: The any-leg controller's choices, each against the other option: the loss found a
 #: step later (the knee's position confirming it; on the front legs, where it mattered on
 #: the tuning seeds), the rear-left told expert's four-legged gait before the loss, and a
@@ -437,7 +445,7 @@ register(
     leg_loss_study(
         "leg_loss_late",
         "as leg_loss, with the loss at 1–8 s: early in the walk and late",
-        LEG_LOSS_ROWS,
+        (*LEG_LOSS_ROWS, ANY_LEG_FASTER_ROW),
         late_leg_loss_time_s,
         "1.0–8.0 s",
     ),
