@@ -235,7 +235,7 @@ LEG_LOSS_ROWS = (
     (ANY_LEG_LABEL, ANY_LEG_CONTROLLER, LEGS),
 )
 #: `any_leg` with its told experts accelerating twice as fast after the loss (not yet its
-#: default; `ANY_LEG_FASTER_RECOVERY`).
+#: default; `ANY_LEG_FASTER_RECOVERY`): an ablation row of leg_loss_late.
 ANY_LEG_FASTER_ROW = (
     f"{ANY_LEG_LABEL}, accelerating twice as fast after the loss",
     f"{ANY_LEG_CONTROLLER}?{ANY_LEG_FASTER_RECOVERY}",
