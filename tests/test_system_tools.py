@@ -12,6 +12,21 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _skipped_then_failed_under_ci(command: list[str], environment: dict[str, str]):
+    """`command` (a pytest run) without CI and then with CI=true: (skipped, failed) runs,
+    each checked for its exit code."""
+    environment = dict(environment)
+    environment.pop("CI", None)
+    runs = []
+    for extra, code in (({}, 0), ({"CI": "true"}, 1)):
+        run = subprocess.run(
+            command, cwd=ROOT, env=environment | extra, capture_output=True, text=True, timeout=300
+        )
+        assert run.returncode == code, run.stdout[-2000:]
+        runs.append(run)
+    return runs
+
+
 @pytest.mark.parametrize(
     "test, package",
     [
@@ -20,24 +35,11 @@ ROOT = Path(__file__).resolve().parents[1]
     ],
 )
 def test_a_missing_tool_is_a_skip_naming_its_package_except_under_ci(tmp_path, test, package):
-    environment = os.environ | {"PATH": str(tmp_path)}  # no tool on it
-    environment.pop("CI", None)
-
-    def pytest_run(**extra):
-        return subprocess.run(
-            [sys.executable, "-m", "pytest", "-q", "-rsf", test],
-            cwd=ROOT,
-            env=environment | extra,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-
-    skipped = pytest_run()
-    assert skipped.returncode == 0, skipped.stdout[-2000:]
+    skipped, failed = _skipped_then_failed_under_ci(
+        [sys.executable, "-m", "pytest", "-q", "-rsf", test],
+        os.environ | {"PATH": str(tmp_path)},  # no tool on it
+    )
     assert f"apt-get install -y {package}" in skipped.stdout and " skipped" in skipped.stdout
-    failed = pytest_run(CI="true")
-    assert failed.returncode == 1, failed.stdout[-2000:]
     assert "CI=true and needs" in failed.stdout and f"apt-get install -y {package}" in failed.stdout
 
 
@@ -76,32 +78,9 @@ sys.exit(pytest.main(sys.argv[2:]))
     ],
 )
 def test_a_missing_package_is_a_skip_naming_its_install_except_under_ci(test, module, install):
-    environment = dict(os.environ)
-    environment.pop("CI", None)
-
-    def pytest_run(**extra):
-        return subprocess.run(
-            [
-                sys.executable,
-                "-c",
-                HIDDEN_PACKAGE_PYTEST,
-                module,
-                "-q",
-                "-rsf",
-                "-p",
-                "no:cacheprovider",
-                test,
-            ],
-            cwd=ROOT,
-            env=environment | extra,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-
-    skipped = pytest_run()
-    assert skipped.returncode == 0, skipped.stdout[-2000:]
+    command = [sys.executable, "-c", HIDDEN_PACKAGE_PYTEST, module, "-q", "-rsf", test]
+    skipped, failed = _skipped_then_failed_under_ci(
+        command + ["-p", "no:cacheprovider"], os.environ
+    )
     assert f"needs {module}: {install}" in skipped.stdout and " skipped" in skipped.stdout
-    failed = pytest_run(CI="true")
-    assert failed.returncode == 1, failed.stdout[-2000:]
     assert f"CI=true and needs {module}: {install}" in failed.stdout
