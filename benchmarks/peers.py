@@ -477,7 +477,7 @@ def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None
     axes.set_xscale("log")
     axes.set_xlabel("environment transitions")
     axes.set_ylabel("distance in the episode (m)")
-    axes.legend()
+    axes.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)  # clear of every point
     figure.tight_layout()
     figure.savefig(out / "peers.png", dpi=120)
     plt.close(figure)
