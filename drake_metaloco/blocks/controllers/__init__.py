@@ -96,7 +96,7 @@ MPC_OPTION_NAMES = (*STANCE_OPTION_NAMES, AFTER_LOSS_OPTION)
 MAX_STANCE_SPREAD_RAD = 0.3
 
 
-def with_stance_overrides(
+def _with_stance_overrides(
     config: MpcConfig, overrides: dict[str, Any], robot: RobotDescription
 ) -> MpcConfig:
     """`config` with its box centre (its `nominal_joint_positions`, default the robot's
@@ -122,11 +122,11 @@ def with_stance_overrides(
 def with_mpc_overrides(
     config: MpcConfig, overrides: dict[str, Any], robot: RobotDescription
 ) -> MpcConfig:
-    """`config` with the stance options (`with_stance_overrides`) and
+    """`config` with the stance options (`_with_stance_overrides`) and
     `acceleration_scale_after_loss` of `overrides`; a RecipeError naming the option where a
     value is wrong, or where the scale is given to an expert not told of a loss."""
     stance = {name: overrides[name] for name in STANCE_OPTION_NAMES if name in overrides}
-    config = with_stance_overrides(config, stance, robot)
+    config = _with_stance_overrides(config, stance, robot)
     if AFTER_LOSS_OPTION not in overrides:
         return config
     scale = typed_option("option", AFTER_LOSS_OPTION, overrides[AFTER_LOSS_OPTION], 1.0)
