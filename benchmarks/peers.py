@@ -539,6 +539,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", type=Path, default=Path("results/peers"), help="the report")
     parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="train nothing: write the report of the runs already in --work-dir",
+    )
+    parser.add_argument(
         "--expert-log",
         type=Path,
         default=None,
@@ -604,7 +609,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     results = map_unordered(
         train_and_evaluate,
-        jobs,
+        [] if args.report_only else jobs,
         workers=args.workers,
         executor=args.executor,
         ray_address=args.ray_address,

@@ -64,6 +64,10 @@ def test_the_peers_command_trains_evaluates_and_writes_the_table_and_plot(tmp_pa
     table = (tmp_path / "report.md").read_text()
     assert "| SAC |" in table and "| PPO |" in table and "our expert" in table.lower()
     assert (tmp_path / "peers.png").stat().st_size > 1000
+    # The report alone, from the runs in the work folder: the same table, nothing trained.
+    again = command + ["--report-only", "--out", str(tmp_path / "again")]
+    subprocess.run(again, check=True, capture_output=True, text=True, timeout=120)
+    assert (tmp_path / "again" / "report.md").read_text() == table
 
 
 def test_the_peers_command_refuses_an_unknown_algorithm():
