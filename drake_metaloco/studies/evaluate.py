@@ -73,7 +73,8 @@ def evaluate(
 
     `duration_s` shortens every episode (for quick checks; the paper's are 10 or 20 s).
     `executor` and `ray_address`: see `run_tasks`. `rerun_rows` (row labels, e.g.
-    "meta-trained") runs those rows' episodes again, e.g. after their model was retrained.
+    "meta-trained", or one cell as "ROW|COLUMN", e.g. "meta-trained|front_right") runs
+    those rows' or cells' episodes again, e.g. after their model was retrained.
     `threads`: torch threads per worker (None: the threading rule's one).
     """
     study = get_study(study_name)
@@ -122,7 +123,7 @@ def _evaluate_in(
     all_tasks = _study_tasks(study, options, rerun_rows)
     check_episode_rows(out / "episodes.csv")
     table = EpisodeTable(out / "episodes.csv")
-    rerun_keys = {task.key for task in all_tasks if task.row in rerun_rows}
+    rerun_keys = {task.key for task in all_tasks if _is_rerun(task, rerun_rows)}
     tasks = [t for t in all_tasks if t.key in rerun_keys or t.key not in table.done_keys]
     if not tasks and (out / "summary.json").is_file():
         # Nothing new: a finished study (the shipped results/ too) stays byte for byte.
@@ -154,6 +155,15 @@ def _evaluate_in(
     return summary | {"out": str(out)}
 
 
+#: Between a row and a column in a cell to run again, "ROW|COLUMN".
+CELL_SEPARATOR = "|"
+
+
+def _is_rerun(task: EpisodeTask, rerun: Sequence[str]) -> bool:
+    """Whether `task` is in a row or a cell ("ROW|COLUMN") of `rerun`."""
+    return task.row in rerun or f"{task.row}{CELL_SEPARATOR}{task.column}" in rerun
+
+
 def _study_tasks(
     study: Any, options: dict[str, Any], rerun_rows: Sequence[str]
 ) -> list[EpisodeTask]:
@@ -164,11 +174,14 @@ def _study_tasks(
         for task in study.tasks(options["episodes"], options["seed"])
     ]
     rows_of_study = list(dict.fromkeys(task.row for task in all_tasks))
-    unknown_rows = [row for row in rerun_rows if row not in rows_of_study]
+    cells_of_study = {f"{task.row}{CELL_SEPARATOR}{task.column}" for task in all_tasks}
+    unknown_rows = [
+        row for row in rerun_rows if row not in rows_of_study and row not in cells_of_study
+    ]
     if unknown_rows:
         raise EvaluationError(
-            f"no row {unknown_rows[0]!r} in study {options['study']!r}; valid rows: "
-            + ", ".join(rows_of_study)
+            f"no row or cell {unknown_rows[0]!r} in study {options['study']!r} (a cell is "
+            f"ROW{CELL_SEPARATOR}COLUMN); valid rows: " + ", ".join(rows_of_study)
         )
     return all_tasks
 
@@ -399,7 +412,8 @@ def main(argv: list[str] | None = None) -> int:
         default=(),
         metavar="ROW",
         help="run these rows' episodes again (row labels as in the report, e.g. "
-        "'meta-trained'), e.g. after retraining their model",
+        "'meta-trained'), or one cell's as 'ROW|COLUMN' (e.g. 'meta-trained|front_right'), "
+        "e.g. after retraining their model",
     )
     args = parser.parse_args(argv)
     if args.list:

@@ -11,7 +11,10 @@ from typing import Any
 import numpy as np
 
 from drake_metaloco.blocks.controllers import ANY_LEG
-from drake_metaloco.blocks.controllers.any_leg import ANY_LEG_FASTER_RECOVERY
+from drake_metaloco.blocks.controllers.any_leg import (
+    ANY_LEG_AUTHORS_LIMITS,
+    ANY_LEG_FASTER_RECOVERY,
+)
 from drake_metaloco.robots import robot_description
 from drake_metaloco.studies.paper import PAPER_ANY_LEG, PAPER_LEG_LOSS, PAPER_THREE_LEGS
 from drake_metaloco.studies.plots import (
@@ -234,12 +237,21 @@ LEG_LOSS_ROWS = (
     (LEG_LOSS_LABEL, META_THREE_LEGS, LEGS),
     (ANY_LEG_LABEL, ANY_LEG_CONTROLLER, LEGS),
 )
-#: `any_leg` with its told experts accelerating twice as fast after the loss (not yet its
-#: default; `ANY_LEG_FASTER_RECOVERY`): an ablation row of leg_loss_late.
-ANY_LEG_FASTER_ROW = (
-    f"{ANY_LEG_LABEL}, accelerating twice as fast after the loss",
-    f"{ANY_LEG_CONTROLLER}?{ANY_LEG_FASTER_RECOVERY}",
-    LEGS,
+#: `any_leg`'s choice of the faster move after a loss (front legs, `ANY_LEG_MPC_OPTIONS`)
+#: against the authors' limits and against the faster move for all four legs: the
+#: ablation rows of leg_loss_late. At the authors' limits only the front legs are run: the
+#: rear legs' told experts are the default's.
+ANY_LEG_AFTER_LOSS_ROWS = (
+    (
+        f"{ANY_LEG_LABEL}, the authors' limits after the loss",
+        f"{ANY_LEG_CONTROLLER}?{ANY_LEG_AUTHORS_LIMITS}",
+        ("front_right", "front_left"),
+    ),
+    (
+        f"{ANY_LEG_LABEL}, accelerating twice as fast after the loss",
+        f"{ANY_LEG_CONTROLLER}?{ANY_LEG_FASTER_RECOVERY}",
+        LEGS,
+    ),
 )
 #: The any-leg controller's choices, each against the other option: the loss found a
 #: step later (the knee's position confirming it; on the front legs, where it mattered on
@@ -445,7 +457,7 @@ register(
     leg_loss_study(
         "leg_loss_late",
         "as leg_loss, with the loss at 1–8 s: early in the walk and late",
-        (*LEG_LOSS_ROWS, ANY_LEG_FASTER_ROW),
+        (*LEG_LOSS_ROWS, *ANY_LEG_AFTER_LOSS_ROWS),
         late_leg_loss_time_s,
         "1.0–8.0 s",
     ),

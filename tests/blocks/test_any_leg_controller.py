@@ -7,7 +7,11 @@ import pytest
 import torch
 
 from drake_metaloco.blocks.controllers import ControllerError, make_controller
-from drake_metaloco.blocks.controllers.any_leg import ANY_LEG_FASTER_RECOVERY, LegLossMpc
+from drake_metaloco.blocks.controllers.any_leg import (
+    ANY_LEG_AUTHORS_LIMITS,
+    ANY_LEG_FASTER_RECOVERY,
+    LegLossMpc,
+)
 from drake_metaloco.blocks.controllers.mpc import load_expert, resolve_expert
 from drake_metaloco.blocks.observation import action_mirror, observation_mirror
 from drake_metaloco.diagram import MakeScenarioDiagram
@@ -155,20 +159,30 @@ def test_stance_options_spread_the_four_legged_box_and_leave_the_three_legged_on
         )
 
 
+def _assert_scaled(fast, plain, scale: float) -> None:
+    """`fast`'s sampler has `plain`'s limits with the acceleration scaled by `scale`."""
+    assert torch.allclose(
+        fast.planner.sampler.max_acceleration, scale * plain.planner.sampler.max_acceleration
+    )
+    assert torch.allclose(fast.planner.sampler.max_jerk, scale**2 * plain.planner.sampler.max_jerk)
+    assert torch.equal(fast.planner.sampler.max_velocity, plain.planner.sampler.max_velocity)
+
+
 def test_an_acceleration_scale_makes_its_targets_accelerate_faster_after_a_loss_only():
     chosen = make_controller(f"any_leg?{TINY}&{ANY_LEG_FASTER_RECOVERY}").mpc
-    authors = make_controller(f"any_leg?{TINY}").mpc
+    authors = make_controller(f"any_leg?{TINY}&{ANY_LEG_AUTHORS_LIMITS}").mpc
     for leg in [None, *ROBOT.leg_names]:
         fast, plain = chosen.member_for(_one_hot(leg)), authors.member_for(_one_hot(leg))
-        scale = 1.0 if leg is None else 2.0  # walking on four legs: the authors' limits
-        assert torch.allclose(
-            fast.planner.sampler.max_acceleration, scale * plain.planner.sampler.max_acceleration
-        )
-        assert torch.allclose(
-            fast.planner.sampler.max_jerk, scale**2 * plain.planner.sampler.max_jerk
-        )
-        assert torch.equal(fast.planner.sampler.max_velocity, plain.planner.sampler.max_velocity)
+        _assert_scaled(fast, plain, 1.0 if leg is None else 2.0)  # on four legs: the authors'
     assert float(plain.planner.sampler.max_acceleration[0]) == 80.0
+
+
+def test_by_default_the_front_legs_move_faster_after_a_loss_and_the_rear_legs_do_not():
+    default = make_controller(f"any_leg?{TINY}").mpc
+    authors = make_controller(f"any_leg?{TINY}&{ANY_LEG_AUTHORS_LIMITS}").mpc
+    for leg in [None, *ROBOT.leg_names]:
+        scale = 2.0 if leg is not None and ROBOT.leg(leg).end == "front" else 1.0
+        _assert_scaled(default.member_for(_one_hot(leg)), authors.member_for(_one_hot(leg)), scale)
 
 
 def test_in_a_scenario_the_loss_is_found_at_once_and_never_on_four_legs():

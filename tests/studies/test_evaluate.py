@@ -31,6 +31,11 @@ def test_a_study_writes_its_report_and_skips_done_episodes(tmp_path, velocity_st
     rerun = velocity_study(out, episodes=3, rerun_rows=[row])
     assert rerun["episodes_run_this_run"] == 6
     assert len(episode_outcomes(out / "episodes.csv")) == 6
+    cell = f"{row}|{VELOCITY_SCENARIOS[0]}"
+    assert velocity_study(out, episodes=3, rerun_rows=[cell])["episodes_run_this_run"] == 3
+    assert len(episode_outcomes(out / "episodes.csv")) == 6
+    with pytest.raises(EvaluationError, match=r"no row or cell .*a cell is ROW\|COLUMN"):
+        velocity_study(out, episodes=3, rerun_rows=[f"{row}|nowhere"])
 
 
 @pytest.mark.parametrize(

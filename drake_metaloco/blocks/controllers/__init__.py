@@ -178,12 +178,14 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     four-legged gait walks before a loss), the detector's settings
     (`LegLossDetectorConfig`, e.g. `confirm_with_position=true`), planner options over
     the experts' (default `ANY_LEG_PLANNER`) and stance options over their four-legged box
-    (`STANCE_OPTION_NAMES`), e.g. `any_leg?four_legged=rear_left&horizon=20`;
+    (`STANCE_OPTION_NAMES`), and `acceleration_scale_after_loss` for every told expert
+    (default `ANY_LEG_MPC_OPTIONS`), e.g. `any_leg?four_legged=rear_left&horizon=20`;
     the told experts are the SpotMicro's (another robot gets an error saying so)."""
 
     from drake_metaloco.blocks.controllers.any_leg import (
         ANY_LEG_EXPERTS,
         ANY_LEG_FOUR_LEGGED,
+        ANY_LEG_MPC_OPTIONS,
         ANY_LEG_PLANNER,
         LegLossController,
     )
@@ -217,7 +219,8 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
         for leg, name in ANY_LEG_EXPERTS.items():
             model, config = load_expert(resolve_expert(name), device=device, robot=robot)
             config = with_planner_overrides(config, ANY_LEG_PLANNER | planner_overrides)
-            experts[leg] = (model, with_mpc_overrides(config, mpc_overrides, robot))
+            overrides = ANY_LEG_MPC_OPTIONS.get(leg, {}) | mpc_overrides
+            experts[leg] = (model, with_mpc_overrides(config, overrides, robot))
         return LegLossController(
             experts, four_legged=four_legged, detector_config=detector, device=device, robot=robot
         )

@@ -45,8 +45,16 @@ ANY_LEG_PLANNER = {"population": 200, "iterations": 2, "horizon": 15}
 #: against 23 of 30 at the authors' limits (the speed limit 1.5 times as well: 16 of 20 on
 #: 60-79); the rear left lost mid-walk: 20 of 20 either way (50-69); a rear right missing
 #: from the start: 7 to 9 of 10 on 50-59 at scales 1 to 3.
-#: Not yet the default: the studies' any_leg rows were measured without it.
 ANY_LEG_FASTER_RECOVERY = "acceleration_scale_after_loss=2"
+#: The authors' limits after the loss too (`?acceleration_scale_after_loss=1`).
+ANY_LEG_AUTHORS_LIMITS = "acceleration_scale_after_loss=1"
+#: Each told expert's MPC options in `any_leg`, over its recipe's; the controller's own
+#: `?KEY=VALUE` set every expert's. The faster move is kept where it helped on the tuning
+#: seeds (above): the front legs.
+ANY_LEG_MPC_OPTIONS: dict[str, dict[str, float]] = {
+    "front_right": {"acceleration_scale_after_loss": 2.0},
+    "rear_left": {},
+}
 
 
 @dataclasses.dataclass(frozen=True)
