@@ -75,6 +75,8 @@ ANY_LEG_ROWS = (
     ("default expert", DEFAULT_EXPERT),
     ("meta-trained, three legs", META_THREE_LEGS),
     (ANY_LEG_LABEL, ANY_LEG_CONTROLLER),
+    # The ablation of its held first step (`LegLossController`'s `hold_first_step`).
+    (f"{ANY_LEG_LABEL}, first step planned blind", f"{ANY_LEG_CONTROLLER}?hold_first_step=false"),
 )
 
 

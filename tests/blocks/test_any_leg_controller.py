@@ -136,6 +136,7 @@ def test_the_experts_must_cover_every_leg_and_be_told_of_a_loss():
         ("any_leg?still_velocity_rad_s=NaN", "still_velocity_rad_s needs a finite number"),
         ("any_leg?hip_pitch_out=1", "hip_pitch_out must be within ±0.3 rad"),
         ("any_leg?acceleration_scale_after_loss=11", r"acceleration_scale_after_loss must be in"),
+        ("any_leg?hold_first_step=maybe", "hold_first_step needs true or false"),
     ],
 )
 def test_bad_any_leg_options_are_refused_by_name(spec, message):
@@ -192,9 +193,36 @@ def test_in_a_scenario_the_loss_is_found_at_once_and_never_on_four_legs():
         duration_s=0.8, seed=4, stop_on_fall=False
     )
     assert log.extras["lost_leg_detected"] == "rear_right"
-    # At the loss's step, or the next where the knee's target had not moved just then.
-    assert 0.5 - 1e-9 <= log.extras["lost_leg_detected_at_s"] <= 0.52 + 1e-9
+    # At the first step from the loss on at which the knee's target moves, or the next
+    # (a target resting at its box's edge says nothing: a robot standing still is not judged).
+    knee_targets = log.actions[:, ROBOT.leg_names.index("rear_right") * 3 + 2]
+    moves = np.flatnonzero(np.abs(np.diff(knee_targets)) >= 5e-3) + 1
+    loss_step = 25
+    first_move = moves[moves >= loss_step][0]
+    found_step = round(log.extras["lost_leg_detected_at_s"] / 0.02)
+    assert loss_step <= found_step <= first_move + 1
     intact = make_controller(f"any_leg?{TINY}")
+    intact = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), intact)).run(
+        duration_s=0.8, seed=4, stop_on_fall=False
+    )
+    assert intact.extras["lost_leg_detected"] is None
+
+
+def test_holding_the_first_step_finds_a_leg_missing_from_the_start_at_the_next_step():
+    scenario = load_scenario("amputation", text="{amputations: [{leg: rear_left, start_s: 0.0}]}")
+    held = make_controller(f"any_leg?{TINY}&hold_first_step=true")
+    log = EpisodeRunner(MakeScenarioDiagram(scenario, held)).run(
+        duration_s=0.1, seed=3, stop_on_fall=False
+    )
+    # The first targets: the nominal pose, each knee's moved by twice the detector's
+    # threshold (and nothing planned blind); the loss found at the step after.
+    nudge = np.zeros(ROBOT.num_joints)
+    nudge[ROBOT.joints_per_leg - 1 :: ROBOT.joints_per_leg] = 2 * 5e-3
+    np.testing.assert_allclose(log.actions[0], ROBOT.nominal_joint_positions() + nudge)
+    assert not np.allclose(log.actions[1], log.actions[0], atol=1e-3)  # planned from then on
+    assert log.extras["lost_leg_detected"] == "rear_left"
+    assert abs(log.extras["lost_leg_detected_at_s"] - 0.02) < 1e-9
+    intact = make_controller(f"any_leg?{TINY}&hold_first_step=true")
     intact = EpisodeRunner(MakeScenarioDiagram(load_scenario("default"), intact)).run(
         duration_s=0.8, seed=4, stop_on_fall=False
     )
@@ -225,12 +253,14 @@ def test_the_controller_acts_on_the_loss_when_the_detector_finds_it():
         return chosen
 
     told = _actions(make_controller(f"expert:{ANY_LEG_EXPERTS['front_right']}?{TINY}"), 0.3)
-    found_at_once = _actions(LegLossController(experts()), 0.3)
+    found_at_once = _actions(LegLossController(experts(), hold_first_step=False), 0.3)
     # Found at the loss's own step: the same actions as the expert told of it.
     np.testing.assert_allclose(found_at_once, told, atol=1e-9)
     # Confirmed by the position: the same up to the loss, a step later from then on.
     later = LegLossDetectorConfig(confirm_with_position=True)
-    confirmed = _actions(LegLossController(experts(), detector_config=later), 0.3)
+    confirmed = _actions(
+        LegLossController(experts(), hold_first_step=False, detector_config=later), 0.3
+    )
     loss_step = 15
     np.testing.assert_allclose(confirmed[:loss_step], told[:loss_step], atol=1e-9)
     assert not np.allclose(confirmed[loss_step], told[loss_step], atol=1e-6)

@@ -194,18 +194,22 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
 
     detector_defaults = LegLossDetectorConfig()
     detector_keys = tuple(field.name for field in dataclasses.fields(LegLossDetectorConfig))
-    chosen, rest = split_options(query, ("four_legged", *detector_keys))
+    chosen, rest = split_options(query, ("four_legged", "hold_first_step", *detector_keys))
     mpc_overrides, rest = split_options("&".join(rest), MPC_OPTION_NAMES)
     planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad {ANY_LEG} option {rest[0]!r}; options are KEY=VALUE with KEY four_legged, "
+            "hold_first_step, "
             f"one of {', '.join(detector_keys)} (the detector's), "
             f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or "
             f"{', '.join(MPC_OPTION_NAMES)} (the four-legged box centre's, the recovery's)"
         )
     four_legged = str(chosen.pop("four_legged", ANY_LEG_FOUR_LEGGED))
     try:
+        hold_first_step = typed_option(
+            f"{ANY_LEG} option", "hold_first_step", chosen.pop("hold_first_step", True), True
+        )
         detector = LegLossDetectorConfig(
             **{
                 key: typed_option(f"{ANY_LEG} option", key, value, getattr(detector_defaults, key))
@@ -222,7 +226,12 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
             overrides = ANY_LEG_MPC_OPTIONS.get(leg, {}) | mpc_overrides
             experts[leg] = (model, with_mpc_overrides(config, overrides, robot))
         return LegLossController(
-            experts, four_legged=four_legged, detector_config=detector, device=device, robot=robot
+            experts,
+            four_legged=four_legged,
+            hold_first_step=hold_first_step,
+            detector_config=detector,
+            device=device,
+            robot=robot,
         )
     except (ValueError, TypeError, FileNotFoundError) as error:  # RecipeError too
         raise ControllerError(f"cannot build {ANY_LEG}: {error}") from None

@@ -44,13 +44,18 @@ ANY_LEG_PLANNER = {"population": 200, "iterations": 2, "horizon": 15}
 #: (`late_leg_loss_time_s`, not the studies'), front right lost mid-walk: 28 of 30 survived
 #: against 23 of 30 at the authors' limits (the speed limit 1.5 times as well: 16 of 20 on
 #: 60-79); the rear left lost mid-walk: 20 of 20 either way (50-69); a rear right missing
-#: from the start: 7 to 9 of 10 on 50-59 at scales 1 to 3.
+#: from the start: 7 to 9 of 10 on 50-59 at scales 1 to 3. A rear leg missing from the
+#: start, `any_leg` on seeds 50-79 at the authors' limits: rear left 24 of 30, rear right
+#: 24 of 29; at scale 3: 27 of 30 and 24 of 28 (50-77), the rear left lost mid-walk 27 of
+#: 30. What limits it is the first step, planned blind in the four-legged box before the
+#: knee can give the loss away: the rear-left told expert planning from that step survived
+#: 40 of 40 (50-89).
 ANY_LEG_FASTER_RECOVERY = "acceleration_scale_after_loss=2"
 #: The authors' limits after the loss too (`?acceleration_scale_after_loss=1`).
 ANY_LEG_AUTHORS_LIMITS = "acceleration_scale_after_loss=1"
 #: Each told expert's MPC options in `any_leg`, over its recipe's; the controller's own
 #: `?KEY=VALUE` set every expert's. The faster move is kept where it helped on the tuning
-#: seeds (above): the front legs.
+#: seeds (above): the front legs; on the rear legs it did not clearly help.
 ANY_LEG_MPC_OPTIONS: dict[str, dict[str, float]] = {
     "front_right": {"acceleration_scale_after_loss": 2.0},
     "rear_left": {},
@@ -88,6 +93,11 @@ class LegLossMpc(JointTargetController):
         experts: by the leg each was trained to lose, its forward model and MPC settings
             (with `stance_after_loss`). Every other leg must have its mirror leg here.
         four_legged: the leg whose expert walks before any loss.
+        first_step_knee_nudge_rad: None: the first control step is planned like every
+            other, by the four-legged expert. A number: the first step holds the targets
+            and moves each knee's by this much, so that a leg missing from the start is
+            found at the next step, before a blind four-legged step has set the joints
+            moving.
         device: where the planners run.
         robot: the robot it controls (default: SpotMicro).
     """
@@ -97,12 +107,25 @@ class LegLossMpc(JointTargetController):
         experts: Mapping[str, tuple[ForwardModel, MpcConfig]],
         *,
         four_legged: str,
+        first_step_knee_nudge_rad: float | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
     ) -> None:
         super().__init__(robot=robot)
         robot = self.robot
         _check_experts(experts, four_legged, robot)
+        if first_step_knee_nudge_rad is not None and not 0 < first_step_knee_nudge_rad < 0.1:
+            raise ValueError(
+                "first_step_knee_nudge_rad must be in (0, 0.1) rad, got "
+                f"{first_step_knee_nudge_rad}"
+            )
+        self._first_step_nudge = np.zeros(robot.num_joints)
+        if first_step_knee_nudge_rad is not None:
+            knees = (
+                np.arange(len(robot.leg_names)) * robot.joints_per_leg + robot.joints_per_leg - 1
+            )
+            self._first_step_nudge[knees] = first_step_knee_nudge_rad
+        self._hold_first_step = first_step_knee_nudge_rad is not None
         self._device = torch.device(device)
         self._observation_mirror = observation_mirror(robot)
         self._action_mirror = action_mirror(robot)
@@ -140,6 +163,8 @@ class LegLossMpc(JointTargetController):
         return self._members[flagged[0]] if len(flagged) else self._four_legged
 
     def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
+        if self._hold_first_step and self.step_index(context) == 0:
+            return history[-1] + self._first_step_nudge
         start = time.perf_counter()
         member = self.member_for(self._lost_legs_port.Eval(context))
         observation = np.asarray(self._observation_port.Eval(context))
@@ -216,7 +241,9 @@ class LegLossController(Diagram):
         - desired_joint_positions
         - lost_legs
 
-    Args: as `LegLossMpc`, and the detector's thresholds.
+    Args: as `LegLossMpc`, and the detector's thresholds; `hold_first_step`: the first
+    step holds the targets and nudges the knees' by twice the detector's
+    `moved_target_rad` (`LegLossMpc`'s `first_step_knee_nudge_rad`).
     """
 
     def __init__(
@@ -224,6 +251,7 @@ class LegLossController(Diagram):
         experts: Mapping[str, tuple[ForwardModel, MpcConfig]],
         *,
         four_legged: str = ANY_LEG_FOUR_LEGGED,
+        hold_first_step: bool = True,
         detector_config: LegLossDetectorConfig | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
@@ -234,8 +262,17 @@ class LegLossController(Diagram):
         self.detector = builder.AddNamedSystem(
             "leg_loss_detector", LegLossDetector(detector_config, robot=robot)
         )
+        # Twice what the detector needs to see a knee's target move.
+        nudge = 2 * self.detector.config.moved_target_rad if hold_first_step else None
         self.mpc = builder.AddNamedSystem(
-            "mpc", LegLossMpc(experts, four_legged=four_legged, device=device, robot=robot)
+            "mpc",
+            LegLossMpc(
+                experts,
+                four_legged=four_legged,
+                first_step_knee_nudge_rad=nudge,
+                device=device,
+                robot=robot,
+            ),
         )
         builder.Connect(
             self.detector.GetOutputPort("lost_legs"), self.mpc.GetInputPort("lost_legs")
