@@ -5,7 +5,9 @@ robot falls within 0.3 s. Here the plant's own cue (`LegLossDetector`) flags the
 the control step of the loss, and the expert trained on losing that leg plans from then
 on, in its three-legged box. Two legs have experts of their own (front right, rear
 left); the other two use the mirror image of their mirror leg's: observation, action
-history and warm start mirrored in, the action mirrored out.
+history and warm start mirrored in, the action mirrored out. The first step holds the
+targets and nudges the knees', so that a leg missing from the start is found at the next
+step, before a blind four-legged step has set the joints moving.
 """
 
 from __future__ import annotations
@@ -47,9 +49,11 @@ ANY_LEG_PLANNER = {"population": 200, "iterations": 2, "horizon": 15}
 #: from the start: 7 to 9 of 10 on 50-59 at scales 1 to 3. A rear leg missing from the
 #: start, `any_leg` on seeds 50-79 at the authors' limits: rear left 24 of 30, rear right
 #: 24 of 29; at scale 3: 27 of 30 and 24 of 28 (50-77), the rear left lost mid-walk 27 of
-#: 30. What limits it is the first step, planned blind in the four-legged box before the
+#: 30. What limited it was the first step, planned blind in the four-legged box before the
 #: knee can give the loss away: the rear-left told expert planning from that step survived
-#: 40 of 40 (50-89).
+#: 40 of 40 (50-89), and `any_leg` holding its first step (`LegLossController`'s
+#: `hold_first_step`, now the default) 37 of 37 (rear left, 50-86) and 37 of 38 (rear
+#: right, 50-87; the one fall at 7.5 s).
 ANY_LEG_FASTER_RECOVERY = "acceleration_scale_after_loss=2"
 #: The authors' limits after the loss too (`?acceleration_scale_after_loss=1`).
 ANY_LEG_AUTHORS_LIMITS = "acceleration_scale_after_loss=1"
