@@ -208,11 +208,11 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     four_legged = str(chosen.pop("four_legged", ANY_LEG_FOUR_LEGGED))
     try:
         hold_first_step = typed_option(
-            f"{ANY_LEG} option", "hold_first_step", chosen.pop("hold_first_step", True), True
+            "option", "hold_first_step", chosen.pop("hold_first_step", True), True
         )
         detector = LegLossDetectorConfig(
             **{
-                key: typed_option(f"{ANY_LEG} option", key, value, getattr(detector_defaults, key))
+                key: typed_option("option", key, value, getattr(detector_defaults, key))
                 for key, value in chosen.items()
             }
         )
