@@ -81,8 +81,8 @@ class LegLossDetector(LeafSystem):
         super().__init__()
         self._config = config if config is not None else LegLossDetectorConfig()
         self._robot = robot if robot is not None else robot_description()
-        legs, per_leg = len(self._robot.leg_names), self._robot.joints_per_leg
-        self._knees = np.arange(legs) * per_leg + per_leg - 1
+        legs = len(self._robot.leg_names)
+        self._knees = self._robot.knee_indices
         self._knee_velocities = self._robot.num_joints + self._knees
         nominal_knees = self._robot.nominal_joint_positions()[self._knees]
         # Discrete state: [have a step before, knee q then, the knee targets seen at the

@@ -221,6 +221,11 @@ class RobotDescription:
     def joints_per_leg(self) -> int:
         return len(self.joint_types)
 
+    @property
+    def knee_indices(self) -> np.ndarray:
+        """Where each leg's knee, its last joint, is in the joint order (the legs' order)."""
+        return np.arange(len(self.legs)) * self.joints_per_leg + self.joints_per_leg - 1
+
     def model_joint_name(self, joint_name: str) -> str:
         """The model's name of the project's joint `joint_name`."""
         return self.model_joint_names[self.joint_index(joint_name)]

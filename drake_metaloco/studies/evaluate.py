@@ -159,9 +159,14 @@ def _evaluate_in(
 CELL_SEPARATOR = "|"
 
 
+def _cell_of(task: EpisodeTask) -> str:
+    """The task's cell as `--rerun` names one, "ROW|COLUMN"."""
+    return f"{task.row}{CELL_SEPARATOR}{task.column}"
+
+
 def _is_rerun(task: EpisodeTask, rerun: Sequence[str]) -> bool:
     """Whether `task` is in a row or a cell ("ROW|COLUMN") of `rerun`."""
-    return task.row in rerun or f"{task.row}{CELL_SEPARATOR}{task.column}" in rerun
+    return task.row in rerun or _cell_of(task) in rerun
 
 
 def _study_tasks(
@@ -174,7 +179,7 @@ def _study_tasks(
         for task in study.tasks(options["episodes"], options["seed"])
     ]
     rows_of_study = list(dict.fromkeys(task.row for task in all_tasks))
-    cells_of_study = {f"{task.row}{CELL_SEPARATOR}{task.column}" for task in all_tasks}
+    cells_of_study = {_cell_of(task) for task in all_tasks}
     unknown_rows = [
         row for row in rerun_rows if row not in rows_of_study and row not in cells_of_study
     ]

@@ -195,7 +195,7 @@ def test_in_a_scenario_the_loss_is_found_at_once_and_never_on_four_legs():
     assert log.extras["lost_leg_detected"] == "rear_right"
     # At the first step from the loss on at which the knee's target moves, or the next
     # (a target resting at its box's edge says nothing: a robot standing still is not judged).
-    knee_targets = log.actions[:, ROBOT.leg_names.index("rear_right") * 3 + 2]
+    knee_targets = log.actions[:, ROBOT.knee_indices[ROBOT.leg_names.index("rear_right")]]
     moves = np.flatnonzero(np.abs(np.diff(knee_targets)) >= 5e-3) + 1
     loss_step = 25
     first_move = moves[moves >= loss_step][0]
@@ -217,7 +217,7 @@ def test_holding_the_first_step_finds_a_leg_missing_from_the_start_at_the_next_s
     # The first targets: the nominal pose, each knee's moved by twice the detector's
     # threshold (and nothing planned blind); the loss found at the step after.
     nudge = np.zeros(ROBOT.num_joints)
-    nudge[ROBOT.joints_per_leg - 1 :: ROBOT.joints_per_leg] = 2 * 5e-3
+    nudge[ROBOT.knee_indices] = 2 * 5e-3
     np.testing.assert_allclose(log.actions[0], ROBOT.nominal_joint_positions() + nudge)
     assert not np.allclose(log.actions[1], log.actions[0], atol=1e-3)  # planned from then on
     assert log.extras["lost_leg_detected"] == "rear_left"

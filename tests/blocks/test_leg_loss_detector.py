@@ -59,7 +59,7 @@ def test_a_leg_missing_from_the_start_is_flagged_at_the_first_step_its_target_mo
     flags = _replay(log)
     robot = robot_description()
     index = robot.leg_names.index("front_right")
-    knee = index * robot.joints_per_leg + robot.joints_per_leg - 1
+    knee = robot.knee_indices[index]
     held = np.vstack([robot.nominal_joint_positions(), log.actions])[:, knee]
     moved = np.abs(np.diff(held)) >= LegLossDetectorConfig().moved_target_rad
     first = 1 + int(np.argmax(moved))  # the step whose held target moved

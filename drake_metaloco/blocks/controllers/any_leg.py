@@ -123,13 +123,11 @@ class LegLossMpc(JointTargetController):
                 "first_step_knee_nudge_rad must be in (0, 0.1) rad, got "
                 f"{first_step_knee_nudge_rad}"
             )
-        self._first_step_nudge = np.zeros(robot.num_joints)
+        # Added to the held targets at the first step; None: the first step is planned.
+        self._first_step_nudge = None
         if first_step_knee_nudge_rad is not None:
-            knees = (
-                np.arange(len(robot.leg_names)) * robot.joints_per_leg + robot.joints_per_leg - 1
-            )
-            self._first_step_nudge[knees] = first_step_knee_nudge_rad
-        self._hold_first_step = first_step_knee_nudge_rad is not None
+            self._first_step_nudge = np.zeros(robot.num_joints)
+            self._first_step_nudge[robot.knee_indices] = first_step_knee_nudge_rad
         self._device = torch.device(device)
         self._observation_mirror = observation_mirror(robot)
         self._action_mirror = action_mirror(robot)
@@ -167,7 +165,7 @@ class LegLossMpc(JointTargetController):
         return self._members[flagged[0]] if len(flagged) else self._four_legged
 
     def NextAction(self, context: Context, history: np.ndarray, state: State) -> np.ndarray:
-        if self._hold_first_step and self.step_index(context) == 0:
+        if self._first_step_nudge is not None and self.step_index(context) == 0:
             return history[-1] + self._first_step_nudge
         start = time.perf_counter()
         member = self.member_for(self._lost_legs_port.Eval(context))
