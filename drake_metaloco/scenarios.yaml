@@ -43,6 +43,21 @@ damaged_motor:
   motor_faults:
     - {joint: front_right_hip_pitch, angle_rad: 0.5, start_s: 0.0}
 
+blocked_front_left_hip_pitch_forward:
+  description: "Front-left hip-pitch motor blocked 0.35 rad forward of the nominal pose (1.25 rad) from the start: a fault no shipped model was trained on."
+  motor_faults:
+    - {joint: front_left_hip_pitch, angle_rad: 1.25, start_s: 0.0}
+
+blocked_front_right_knee_straight:
+  description: "Front-right knee motor blocked 0.35 rad straighter than the nominal pose (-1.25 rad) from the start: a fault no shipped model was trained on."
+  motor_faults:
+    - {joint: front_right_knee, angle_rad: -1.25, start_s: 0.0}
+
+blocked_rear_right_knee_bent:
+  description: "Rear-right knee motor blocked 0.35 rad more bent than the nominal pose (-1.95 rad) from the start: a fault no shipped model was trained on."
+  motor_faults:
+    - {joint: rear_right_knee, angle_rad: -1.95, start_s: 0.0}
+
 amputation:
   description: "Front-right lower leg missing from the start: walking on three legs."
   # The default expert falls within a second on three legs; this one was trained so.

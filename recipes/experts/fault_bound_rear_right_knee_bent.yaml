@@ -1,0 +1,24 @@
+# python -m drake_metaloco.train --recipe recipes/experts/fault_bound_rear_right_knee_bent.yaml --out models/learned/experts/fault_bound_rear_right_knee_bent
+# The upper bound of a fault no shipped model was trained on (issue 33, item 4): the default
+# expert fine-tuned, with its data, in the fault's scenario, planning in the box pinned at
+# the blocked angle (it is told of the fault), on the shipped iCEM 100 x 1 x H 10.
+condition: blocked_rear_right_knee_bent
+episodes: 40
+random_episodes: 1
+episode_duration_s: 10.0
+seed: 41
+epochs_per_episode: 5
+batch_size: 256
+learning_rate: 0.001
+heldout_fraction: 0.1
+mpc:
+  planner: icem
+  planner_options:
+    population: 100
+    iterations: 1
+    horizon: 10
+  reward_options:
+    height_target: 0.175
+  nominal_joint_positions: [0.0, 0.9, -1.6, 0.0, 0.9, -1.6, 0.0, 0.9, -1.6, 0.0, 0.9, -1.95]
+init_from: default
+init_data: true
