@@ -16,16 +16,17 @@ from drake_metaloco.robots import RobotDescription, robot_description
 class LegLossDetectorConfig:
     """When a knee counts as stopped dead.
 
-    A working knee on a walking robot never stops while its target moves: over 24 000
-    knee-steps of healthy walks (default, slippery, a blocked hip-pitch motor, three-legged
-    gaits) it turned at at least 4.6e-4 rad/s and moved at least 8.5e-6 rad per step. The
-    knee of a lost lower leg is locked (the Amputation block): 0 rad/s from the loss on.
-    The thresholds sit well below the healthy minima. A robot standing still (its targets
-    not moving) is never judged.
+    The knee of a lost lower leg is locked (the Amputation block): it reads exactly
+    0 rad/s from the loss on. A working knee passes through zero velocity at every
+    reversal, so a sample can catch it nearly still: on flat ground, seed 7003, the
+    front-left knee read 5.7e-6 rad/s at 3.1 s while its target moved, and the old
+    threshold of 1e-5 rad/s reported the leg lost. The threshold is therefore the locked
+    joint's own signature, zero within float noise, not a slow healthy knee. A robot
+    standing still (its targets not moving) is never judged.
     """
 
-    #: Turning at most this fast (rad/s) ...
-    still_velocity_rad_s: float = 1e-5
+    #: Turning at most this fast (rad/s): a locked joint's exact zero, within float noise ...
+    still_velocity_rad_s: float = 1e-9
     #: ... while its target moved at least this far (rad) at one of the last two steps.
     moved_target_rad: float = 5e-3
     #: True: only once it has also not moved since the step before (at most
@@ -34,11 +35,23 @@ class LegLossDetectorConfig:
     #: step later, so the default judges on the velocity alone.
     confirm_with_position: bool = False
     still_position_rad: float = 1e-7
+    #: A knee locked farther than this from its nominal angle (rad) is a blocked motor,
+    #: not a lost leg (None: every locked knee is a lost leg). Walking keeps each knee in
+    #: its box (the SpotMicro's: nominal ± 0.2 rad) within the PD's overshoot: over 12
+    #: healthy any_leg walks (default, slippery, pushes) the farthest was 0.30 rad, once,
+    #: and 0.26 rad the next. A lower leg lost at that instant would be taken for a
+    #: blocked knee; a blocked knee nearer its nominal angle than this for a lost leg.
+    blocked_knee_offset_rad: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("still_velocity_rad_s", "moved_target_rad", "still_position_rad"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"the detector's {name} must be > 0, got {getattr(self, name)}")
+        if self.blocked_knee_offset_rad is not None and not self.blocked_knee_offset_rad > 0:
+            raise ValueError(
+                f"the detector's blocked_knee_offset_rad must be > 0, got "
+                f"{self.blocked_knee_offset_rad}"
+            )
 
 
 class LegLossDetector(LeafSystem):
@@ -85,6 +98,7 @@ class LegLossDetector(LeafSystem):
         self._knees = self._robot.knee_indices
         self._knee_velocities = self._robot.num_joints + self._knees
         nominal_knees = self._robot.nominal_joint_positions()[self._knees]
+        self._nominal_knees = nominal_knees
         # Discrete state: [have a step before, knee q then, the knee targets seen at the
         # last two steps, found at step].
         self._layout = np.cumsum([1, legs, legs, legs, legs])
@@ -129,11 +143,15 @@ class LegLossDetector(LeafSystem):
         moved = np.abs(np.diff(targets, axis=0)).max(axis=0)
         config = self._config
         still = np.abs(observation[self._knees] - q_then) <= config.still_position_rad
-        return (
+        stopped = (
             (still | (not config.confirm_with_position))
             & (np.abs(observation[self._knee_velocities]) <= config.still_velocity_rad_s)
             & (moved >= config.moved_target_rad)
         )
+        if config.blocked_knee_offset_rad is not None:
+            offset = np.abs(observation[self._knees] - self._nominal_knees)
+            stopped &= offset <= config.blocked_knee_offset_rad
+        return stopped
 
     def _found(self, context: Context) -> np.ndarray:
         """The step at which each leg was found lost (−1: not lost), counting now."""

@@ -264,3 +264,41 @@ def test_the_controller_acts_on_the_loss_when_the_detector_finds_it():
     loss_step = 15
     np.testing.assert_allclose(confirmed[:loss_step], told[:loss_step], atol=1e-9)
     assert not np.allclose(confirmed[loss_step], told[loss_step], atol=1e-6)
+
+
+def test_the_adaptive_controller_holds_a_blocked_joint_where_it_is_and_loses_no_leg():
+    # The rear-left hip pitch: no model was trained on a fault there (nor on its mirror's).
+    text = "{motor_faults: [{joint: rear_left_hip_pitch, angle_rad: 0.5, start_s: 0.3}]}"
+    scenario = load_scenario("default", text=text)
+    log = EpisodeRunner(MakeScenarioDiagram(scenario, make_controller(f"adaptive?{TINY}"))).run(
+        duration_s=0.5, seed=4, stop_on_fall=False
+    )
+    assert log.extras["blocked_joint_detected"] == "rear_left_hip_pitch"
+    assert log.extras["blocked_joint_detected_at_s"] == pytest.approx(0.3)
+    assert log.extras["lost_leg_detected"] is None
+    joint = ROBOT.joint_index("rear_left_hip_pitch")
+    found = round(0.3 / 0.02)
+    assert not np.allclose(log.actions[:found, joint], 0.5)  # walked freely before
+    np.testing.assert_allclose(log.actions[found:, joint], 0.5, atol=1e-6)
+
+
+def test_the_adaptive_controller_still_finds_a_lost_leg():
+    scenario = load_scenario("default", text="{amputations: [{leg: rear_right, start_s: 0.3}]}")
+    log = EpisodeRunner(MakeScenarioDiagram(scenario, make_controller(f"adaptive?{TINY}"))).run(
+        duration_s=0.5, seed=4, stop_on_fall=False
+    )
+    assert log.extras["lost_leg_detected"] == "rear_right"
+    assert log.extras["blocked_joint_detected"] is None  # its locked knee is the loss's
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("adaptive?fault_aware=maybe", "fault_aware needs true or false"),
+        ("adaptive?blocked_knee_offset_rad=-1", "blocked_knee_offset_rad must be > 0"),
+        ("adaptive?meta=nowhere", "nowhere"),
+    ],
+)
+def test_bad_adaptive_options_are_refused_by_name(spec, message):
+    with pytest.raises(ControllerError, match=message):
+        make_controller(spec)

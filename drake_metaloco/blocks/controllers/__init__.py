@@ -23,6 +23,11 @@ from drake_metaloco.robots import RobotDescription, robot_description
 SIMPLE_CONTROLLERS = ("stand", "random", "random_unconstrained")
 #: The loss detector and the told experts (`blocks.controllers.any_leg`).
 ANY_LEG = "any_leg"
+#: One controller for the conditions it recognises: `any_leg` with a motor-fault
+#: detector, planning with each blocked joint held where it is, and a knee locked far
+#: from its nominal angle taken for a blocked motor rather than a lost leg.
+ADAPTIVE = "adaptive"
+ADAPTIVE_OPTIONS = "meta=four_conditions&fault_aware=true&blocked_knee_offset_rad=0.27"
 LEARNED_PREFIXES = ("expert:", "meta:")
 DEFAULT_CONTROLLER = "expert:default"
 
@@ -55,6 +60,7 @@ def controller_choices() -> str:
             "expert:NAME|PATH[?PLANNER_OR_MPC_OPTION=VALUE&...]",
             "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...]",
             f"{ANY_LEG}[?four_legged=LEG&DETECTOR_PLANNER_OR_MPC_OPTION=VALUE&...]",
+            f"{ADAPTIVE}[?OPTION=VALUE&...] (any_leg?{ADAPTIVE_OPTIONS})",
         ]
     )
 
@@ -77,6 +83,9 @@ def make_controller(
         return _make_expert(spec.removeprefix("expert:"), device=device, robot=robot)
     if spec.startswith("meta:"):
         return _make_meta(spec.removeprefix("meta:"), device=device, robot=robot)
+    if spec == ADAPTIVE or spec.startswith(f"{ADAPTIVE}?"):
+        options = "&".join(filter(None, [ADAPTIVE_OPTIONS, spec.removeprefix(ADAPTIVE)[1:]]))
+        return _make_any_leg(options, device=device, robot=robot)
     if spec == ANY_LEG or spec.startswith(f"{ANY_LEG}?"):
         return _make_any_leg(
             spec.removeprefix(ANY_LEG).removeprefix("?"), device=device, robot=robot
@@ -194,22 +203,26 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
 
     detector_defaults = LegLossDetectorConfig()
     detector_keys = tuple(field.name for field in dataclasses.fields(LegLossDetectorConfig))
-    chosen, rest = split_options(query, ("four_legged", "hold_first_step", *detector_keys))
+    chosen, rest = split_options(
+        query, ("four_legged", "hold_first_step", "fault_aware", "meta", *detector_keys)
+    )
     mpc_overrides, rest = split_options("&".join(rest), MPC_OPTION_NAMES)
     planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad {ANY_LEG} option {rest[0]!r}; options are KEY=VALUE with KEY four_legged, "
-            "hold_first_step, "
+            "hold_first_step, fault_aware, meta (a meta-model walking on four legs), "
             f"one of {', '.join(detector_keys)} (the detector's), "
             f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or "
             f"{', '.join(MPC_OPTION_NAMES)} (the four-legged box centre's, the recovery's)"
         )
     four_legged = str(chosen.pop("four_legged", ANY_LEG_FOUR_LEGGED))
+    meta = chosen.pop("meta", None)
     try:
         hold_first_step = typed_option(
             "option", "hold_first_step", chosen.pop("hold_first_step", True), True
         )
+        fault_aware = typed_option("option", "fault_aware", chosen.pop("fault_aware", False), True)
         detector = LegLossDetectorConfig(
             **{
                 key: typed_option("option", key, value, getattr(detector_defaults, key))
@@ -225,10 +238,26 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
             config = with_planner_overrides(config, ANY_LEG_PLANNER | planner_overrides)
             overrides = ANY_LEG_MPC_OPTIONS.get(leg, {}) | mpc_overrides
             experts[leg] = (model, with_mpc_overrides(config, overrides, robot))
+        four_legged_meta = None
+        if meta is not None:
+            from drake_metaloco.blocks.controllers.meta_adapter import (
+                load_meta_controller,
+                resolve_meta_model,
+            )
+
+            walker = load_meta_controller(
+                resolve_meta_model(str(meta)),
+                device=device,
+                planner_overrides=planner_overrides,
+                robot=robot,
+            )
+            four_legged_meta = (walker.adapter.meta_model, walker.mpc.config, walker.adapter.config)
         return LegLossController(
             experts,
             four_legged=four_legged,
+            four_legged_meta=four_legged_meta,
             hold_first_step=hold_first_step,
+            fault_aware=fault_aware,
             detector_config=detector,
             device=device,
             robot=robot,

@@ -23,10 +23,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, State
 
 from drake_metaloco.blocks.controllers.base import JointTargetController
+from drake_metaloco.blocks.controllers.meta_adapter import MetaAdapterSystem
 from drake_metaloco.blocks.leg_loss_detector import LegLossDetector, LegLossDetectorConfig
+from drake_metaloco.blocks.motor_fault_detector import MotorFaultDetector
 from drake_metaloco.blocks.observation import action_mirror, observation_mirror, reward_indices
 from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
+from drake_metaloco.learning.meta.adaptation import AdaptationConfig, load_parameters_into
 from drake_metaloco.learning.models.forward_model import ForwardModel
+from drake_metaloco.learning.models.meta_model import MetaModel
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
 from drake_metaloco.learning.planning.planners import Planner
 from drake_metaloco.robots import RobotDescription, mirrored_name, robot_description
@@ -73,6 +77,8 @@ class _Member:
     expert: str  # the leg whose told expert plans
     planner: Planner
     mirrored: bool
+    model: ForwardModel
+    config: MpcConfig  # the settings its planner was made with
 
 
 class LegLossMpc(JointTargetController):
@@ -112,6 +118,8 @@ class LegLossMpc(JointTargetController):
         *,
         four_legged: str,
         first_step_knee_nudge_rad: float | None = None,
+        fault_aware: bool = False,
+        adaptive_four_legged: tuple[ForwardModel, MpcConfig] | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
     ) -> None:
@@ -142,15 +150,33 @@ class LegLossMpc(JointTargetController):
             )
 
         after_loss = {
-            leg: planner(model, config.after_loss()) for leg, (model, config) in experts.items()
+            leg: (model, config.after_loss(), planner(model, config.after_loss()))
+            for leg, (model, config) in experts.items()
         }
         model, config = experts[four_legged]
-        self._four_legged = _Member(four_legged, planner(model, config), False)
+        self._adapted_model_port = None
+        if adaptive_four_legged is not None:
+            # θ*: a working copy takes the adapter's weights at every step.
+            meta_model, config = adaptive_four_legged
+            model = ForwardModel(meta_model.config)
+            model.load_state_dict(meta_model.state_dict())
+            self._adapted_model_port = self.DeclareAbstractInputPort(
+                "adapted_model", AbstractValue.Make(object())
+            )
+        self._four_legged = _Member(four_legged, planner(model, config), False, model, config)
         self._members = []
         for leg in robot.leg_names:
             source = leg if leg in experts else mirrored_name(leg)
-            self._members.append(_Member(source, after_loss[source], source != leg))
+            model, config, told = after_loss[source]
+            self._members.append(_Member(source, told, source != leg, model, config))
         self._lost_legs_port = self.DeclareVectorInputPort("lost_legs", len(robot.leg_names))
+        # A fault-aware controller plans with each blocked joint's target held at its
+        # angle (`MotorFaultDetector`'s `blocked_joints`): the model then predicts a robot
+        # whose joint stays where it is, which is what it gets.
+        self._blocked_joints_port = (
+            self.DeclareVectorInputPort("blocked_joints", robot.num_joints) if fault_aware else None
+        )
+        self._pinned_planners: dict[tuple, Planner] = {}
         # (warm start, planned in the mirror image) and the step times.
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make((None, False)))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
@@ -176,13 +202,19 @@ class LegLossMpc(JointTargetController):
         warm_start, warm_mirrored = context.get_abstract_state(self._warm_start_index).get_value()
         if warm_start is not None and warm_mirrored != member.mirrored:
             warm_start = self._action_mirror(warm_start)
-        planner = member.planner
+        planner = self._planner_for(context, member, observation)
+        latent = None
+        if self._adapted_model_port is not None and member is self._four_legged:
+            adapted = self._adapted_model_port.Eval(context)
+            load_parameters_into(member.model, adapted.parameters, adapted.delta_normalization)
+            latent = adapted.latent.to(self._device)
         planner.generator.manual_seed(self.seed(context) * 1_000_003 + self.step_index(context))
         planner.warm_start = warm_start
         action = planner.plan(
             torch.tensor(observation, dtype=torch.float32, device=self._device),
             torch.tensor(history, dtype=torch.float32),
             float(self._command_port.Eval(context)[0]),
+            latent=latent,
         )
         action = action.cpu().double().numpy()
         if member.mirrored:
@@ -197,12 +229,45 @@ class LegLossMpc(JointTargetController):
         )
         return action
 
+    def _planner_for(self, context: Context, member: _Member, observation: np.ndarray) -> Planner:
+        """`member`'s planner, its box pinned at the angle of each blocked joint (in the
+        member's frame: `observation` is already mirrored for a mirrored member). A lost
+        leg's locked knee is the told expert's to plan for, not a blocked motor."""
+        if self._blocked_joints_port is None:
+            return member.planner
+        blocked = np.asarray(self._blocked_joints_port.Eval(context)) > 0.5
+        lost = np.asarray(self._lost_legs_port.Eval(context)) > 0.5
+        blocked[self.robot.knee_indices[lost]] = False
+        if member.mirrored:
+            blocked = np.abs(self._action_mirror(blocked.astype(float))) > 0.5
+        if not blocked.any():
+            return member.planner
+        joints = np.flatnonzero(blocked)
+        angles = np.round(observation[joints], 4)
+        key = (id(member), tuple(joints), tuple(angles))
+        if key not in self._pinned_planners:
+            lower, upper = (bound.cpu().numpy().copy() for bound in _box(member.planner))
+            lower[joints] = upper[joints] = angles
+            self._pinned_planners[key] = make_mpc_planner(
+                member.model,
+                member.config,
+                lower,
+                upper,
+                indices=reward_indices(self.robot),
+                device=self._device,
+            )
+        return self._pinned_planners[key]
+
     def Diagnostics(self, context: Context) -> dict[str, Any]:
         step_times = context.get_abstract_state(self._step_times_index).get_value()
         return {
             "mpc_step_ms_median": float(np.median(step_times)) if step_times else None,
             "mpc_model_evaluations_per_step": self.model_evaluations_per_step,
         }
+
+
+def _box(planner: Planner) -> tuple[torch.Tensor, torch.Tensor]:
+    return planner.sampler.lower, planner.sampler.upper
 
 
 def _check_experts(
@@ -245,7 +310,9 @@ class LegLossController(Diagram):
 
     Args: as `LegLossMpc`, and the detector's thresholds; `hold_first_step`: the first
     step holds the targets and nudges the knees' by twice the detector's
-    `moved_target_rad` (`LegLossMpc`'s `first_step_knee_nudge_rad`).
+    `moved_target_rad` (`LegLossMpc`'s `first_step_knee_nudge_rad`); `fault_aware`: a
+    `MotorFaultDetector` tells the MPC which joints are blocked, and it plans with their
+    targets held where they are.
     """
 
     def __init__(
@@ -255,6 +322,8 @@ class LegLossController(Diagram):
         four_legged: str = ANY_LEG_FOUR_LEGGED,
         hold_first_step: bool = True,
         detector_config: LegLossDetectorConfig | None = None,
+        fault_aware: bool = False,
+        four_legged_meta: tuple[MetaModel, MpcConfig, AdaptationConfig] | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
     ) -> None:
@@ -272,10 +341,40 @@ class LegLossController(Diagram):
                 experts,
                 four_legged=four_legged,
                 first_step_knee_nudge_rad=nudge,
+                fault_aware=fault_aware,
+                adaptive_four_legged=None
+                if four_legged_meta is None
+                else (four_legged_meta[0].model, four_legged_meta[1]),
                 device=device,
                 robot=robot,
             ),
         )
+        self.adapter = None
+        if four_legged_meta is not None:
+            meta_model, _, adaptation = four_legged_meta
+            self.adapter = builder.AddNamedSystem(
+                "meta_adapter", MetaAdapterSystem(meta_model, adaptation, robot=robot)
+            )
+            builder.Connect(
+                self.adapter.GetOutputPort("adapted_model"), self.mpc.GetInputPort("adapted_model")
+            )
+            builder.Connect(
+                self.mpc.GetOutputPort("desired_joint_positions"),
+                self.adapter.GetInputPort("desired_joint_positions"),
+            )
+        self.fault_detector = None
+        if fault_aware:
+            self.fault_detector = builder.AddNamedSystem(
+                "motor_fault_detector", MotorFaultDetector(robot)
+            )
+            builder.Connect(
+                self.fault_detector.GetOutputPort("blocked_joints"),
+                self.mpc.GetInputPort("blocked_joints"),
+            )
+            builder.Connect(
+                self.mpc.GetOutputPort("desired_joint_positions"),
+                self.fault_detector.GetInputPort("desired_joint_positions"),
+            )
         builder.Connect(
             self.detector.GetOutputPort("lost_legs"), self.mpc.GetInputPort("lost_legs")
         )
@@ -285,6 +384,10 @@ class LegLossController(Diagram):
         )
         builder.ExportInput(self.mpc.GetInputPort("observation"), "observation")
         builder.ConnectInput("observation", self.detector.GetInputPort("observation"))
+        if self.fault_detector is not None:
+            builder.ConnectInput("observation", self.fault_detector.GetInputPort("observation"))
+        if self.adapter is not None:
+            builder.ConnectInput("observation", self.adapter.GetInputPort("observation"))
         builder.ExportInput(
             self.mpc.GetInputPort("commanded_forward_velocity"), "commanded_forward_velocity"
         )
@@ -304,7 +407,24 @@ class LegLossController(Diagram):
         detected = self.detector.detected_at_step(self.GetSubsystemContext(self.detector, context))
         found = {leg: step for leg, step in detected.items() if step is not None}
         leg, step = min(found.items(), key=lambda item: item[1]) if found else (None, None)
-        return self.mpc.Diagnostics(self.GetSubsystemContext(self.mpc, context)) | {
+        events = {
             "lost_leg_detected": leg,
             "lost_leg_detected_at_s": None if step is None else step * CONTROL_PERIOD_S,
         }
+        if self.fault_detector is not None:
+            blocked = self.fault_detector.first_detected_at_step(
+                self.GetSubsystemContext(self.fault_detector, context)
+            )
+            knees = {self.robot.joint_names[i] for i in self.robot.knee_indices}
+            lost_knee = {j for j in knees if leg is not None and self.robot.leg_of(j) == leg}
+            faults = sorted(
+                (step, joint) for joint, step in blocked.items() if joint not in lost_knee
+            )
+            events["blocked_joint_detected"] = faults[0][1] if faults else None
+            events["blocked_joint_detected_at_s"] = (
+                faults[0][0] * CONTROL_PERIOD_S if faults else None
+            )
+            events["blocked_joints_detected"] = len(faults)
+        if self.adapter is not None:
+            events |= self.adapter.Diagnostics(self.GetSubsystemContext(self.adapter, context))
+        return self.mpc.Diagnostics(self.GetSubsystemContext(self.mpc, context)) | events
