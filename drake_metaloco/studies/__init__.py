@@ -7,6 +7,7 @@ from drake_metaloco.studies import (  # noqa: F401
     experts,
     friction,
     meta,
+    one_controller,
     sudden_events,
     three_legs,
     unitree_a1,

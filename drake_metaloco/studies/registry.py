@@ -29,6 +29,7 @@ LISTED = (
     "leg_loss_told",
     "pushes",
     "all_at_once",
+    "one_controller",
     "mirror_lateral_force",
     "sampling_ablation",
     "velocity_tracking",

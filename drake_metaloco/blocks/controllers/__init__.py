@@ -251,7 +251,9 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
                 planner_overrides=planner_overrides,
                 robot=robot,
             )
-            four_legged_meta = (walker.adapter.meta_model, walker.mpc.config, walker.adapter.config)
+            stance = {k: v for k, v in mpc_overrides.items() if k in STANCE_OPTION_NAMES}
+            walking = _with_stance_overrides(walker.mpc.config, stance, robot)
+            four_legged_meta = (walker.adapter.meta_model, walking, walker.adapter.config)
         return LegLossController(
             experts,
             four_legged=four_legged,
