@@ -365,7 +365,10 @@ class Pets:
         torch.save(
             {
                 "ensemble": model.state_dict(),
-                "elite_models": model.elite_models,
+                # Plain values and tensors only: the file loads with weights_only=True.
+                "elite_models": None
+                if model.elite_models is None
+                else [int(index) for index in model.elite_models],
                 "normalizer": None
                 if normalizer is None
                 else {"mean": normalizer.mean, "std": normalizer.std},
@@ -388,7 +391,7 @@ class Pets:
         SB3's do), and the random generators are seeded from (seed, steps)."""
         if Path(buffer_file).name != self.BUFFER_FILE:
             raise ValueError(f"mbrl loads a replay buffer named {self.BUFFER_FILE}: {buffer_file}")
-        state = torch.load(model_file, weights_only=False)
+        state = torch.load(model_file, weights_only=True)  # nothing in the file runs
         model = self.dynamics_model.model
         model.load_state_dict(state["ensemble"])
         if state["elite_models"] is not None:

@@ -39,6 +39,7 @@ from drake_metaloco.blocks.observation import observation_names, reward_indices
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeLog, EpisodeRunner, episode_metrics
 from drake_metaloco.learning.dataset import TransitionDataset
+from drake_metaloco.learning.models.file_format import safe_torch_load
 from drake_metaloco.learning.models.forward_model import (
     ForwardModel,
     ForwardModelConfig,
@@ -249,10 +250,10 @@ class Trainer:
 
     def load_checkpoint(self) -> None:
         path = self.out / CHECKPOINT_FILE
-        try:
-            checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as error:
-            raise TrainingError(f"cannot read checkpoint {path}: {error}") from None
+        try:  # tensors and plain values only: nothing in the file runs
+            checkpoint = safe_torch_load(path, "training checkpoint")
+        except ValueError as error:
+            raise TrainingError(f"cannot resume {self.out}: {error}") from None
         if not isinstance(checkpoint, dict) or checkpoint.get("format") != (
             "drake_metaloco.training_checkpoint"
         ):

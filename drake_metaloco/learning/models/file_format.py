@@ -7,6 +7,7 @@ Everything in it is a tensor or a plain value, so files load with
 from __future__ import annotations
 
 import os
+import pickle
 import zipfile
 from typing import Any
 
@@ -27,18 +28,43 @@ def load_tagged(path: str | os.PathLike, tag: str, version: int, what: str) -> d
     """
     if not os.path.exists(path):
         raise FileNotFoundError(f"no {what} file at {path}")
-    try:
-        contents = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile) as error:
-        raise ValueError(f"{path}: not a readable {what} file ({error})") from error
-    except Exception as error:  # the unpickler raises many kinds on corrupted data
-        raise ValueError(f"{path}: not a readable {what} file ({error!r})") from error
+    contents = safe_torch_load(path, what)
     if not isinstance(contents, dict) or contents.get("format") != tag:
         raise ValueError(f"{path}: not a {what} file (no '{tag}' tag)")
     found = contents.get("format_version")
     if found != version:
         raise ValueError(f"{path}: {what} format version {found}, this code reads {version}")
     return contents
+
+
+def safe_torch_load(path: str | os.PathLike, what: str) -> Any:
+    """`torch.load(path, weights_only=True)`: tensors and plain values only, so nothing in
+    the file runs. A ValueError of one line naming the file and `what` it should hold for
+    one that is unreadable, corrupted or holds anything else (a pickled object, code)."""
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        raise ValueError(
+            f"{path}: refused: a {what} file holds only tensors and plain values, this one "
+            f"{_refusal(error)}"
+        ) from None
+    except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{path}: not a readable {what} file ({_one_line(error)})") from None
+    except Exception as error:  # the unpickler raises many kinds on corrupted data
+        raise ValueError(f"{path}: not a readable {what} file ({error!r})") from None
+
+
+def _refusal(error: BaseException) -> str:
+    """What torch's weights-only unpickler refused, in a few words (its message is a page
+    that suggests loading with weights_only=False, which would run the file's code)."""
+    for line in str(error).splitlines():
+        if "GLOBAL" in line or "Unsupported" in line:
+            return f"asks for more ({line.strip().rstrip('.')}); nothing in it was run"
+    return f"is not one ({_one_line(error)[:200]}); nothing in it was run"
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split())
 
 
 def check_plain(value: Any, where: str) -> None:
