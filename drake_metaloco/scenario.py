@@ -21,6 +21,7 @@ from drake_metaloco.blocks.perturbations.push import PushConfig
 from drake_metaloco.blocks.plant import default_plant_config
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
 from drake_metaloco.robots import DEFAULT_ROBOT, mirrored_name, robot_description, robot_names
+from drake_metaloco.yaml_limits import YamlLimitError, check_yaml_limits, read_limited_text
 
 __all__ = [  # the block configs a scenario is made of, importable from here too
     "AmputationConfig",
@@ -80,8 +81,12 @@ def scenario_descriptions(filename: Path | None = None) -> dict[str, str]:
 def _read_yaml(path: Path) -> dict:
     if not Path(path).is_file():
         raise ScenarioError(f"scenario file {path} does not exist")
-    try:
+    try:  # bounded before Drake parses it: size, nesting, aliases (`yaml_limits`)
+        label = f"scenario file {path}"
+        check_yaml_limits(read_limited_text(path, label), label)
         data = yaml_load_file(str(path))
+    except YamlLimitError as error:
+        raise ScenarioError(str(error)) from None
     except Exception as error:  # Drake raises RuntimeError; yaml-cpp errors vary.
         raise ScenarioError(f"malformed YAML in {path}: {_one_line(error)}") from None
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
@@ -114,7 +119,10 @@ def load_scenario(
         raise _invalid(name, str(path), _read_yaml(path)[name], error) from None
     if text is not None:
         try:
+            check_yaml_limits(text, "--scenario-text")
             scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+        except YamlLimitError as error:
+            raise ScenarioError(str(error)) from None
         except Exception as error:
             raise _invalid(name, "--scenario-text", text, error) from None
     validate_scenario(scenario)

@@ -14,6 +14,8 @@ import typing
 from pathlib import Path
 from typing import Any
 
+from drake_metaloco.yaml_limits import YamlLimitError, read_limited_text
+
 
 class RecipeError(ValueError):
     """A recipe file or override that cannot be read, or names an unknown setting."""
@@ -22,10 +24,13 @@ class RecipeError(ValueError):
 def read_text_file(
     path: Path, label: str, text_format: str, error: type[ValueError] = ValueError
 ) -> str:
-    """The text of the settings file `path`; one that cannot be read or is not UTF-8 text
-    raises `error`, calling the file `label` and naming `text_format` (JSON, YAML)."""
+    """The text of the settings file `path`; one that cannot be read, is not UTF-8 text
+    or is longer than MAX_YAML_CHARS (only that much is read) raises `error`, calling the
+    file `label` and naming `text_format` (JSON, YAML)."""
     try:
-        return Path(path).read_text()
+        return read_limited_text(path, label)
+    except YamlLimitError as problem:
+        raise error(str(problem)) from None
     except OSError as problem:
         raise error(f"cannot read {label}: {problem.strerror or problem}") from None
     except UnicodeDecodeError:

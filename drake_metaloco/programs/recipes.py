@@ -26,6 +26,7 @@ from drake_metaloco.learning.settings import (  # noqa: F401 (the programs' one 
     read_text_file,
 )
 from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.yaml_limits import YamlLimitError, check_yaml_limits, one_line
 
 RECIPE_FILE = "recipe.yaml"
 
@@ -59,10 +60,7 @@ def read_recipe_file(path: Path | None) -> dict[str, Any]:
     if path is None:
         return {}
     text = read_text_file(path, f"recipe {path}", "YAML", RecipeError)
-    try:
-        values = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise RecipeError(f"recipe {path} is not valid YAML: {error}") from None
+    values = _bounded_yaml(text, f"recipe {path}", f"recipe {path} is not valid YAML")
     if values is None:
         return {}
     if not isinstance(values, dict):
@@ -79,10 +77,7 @@ def apply_overrides(values: dict[str, Any], overrides: Iterable[str]) -> dict[st
         key, equals, text = item.partition("=")
         if not equals or not key:
             raise RecipeError(f"--set needs KEY=VALUE, got {item!r}")
-        try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            raise RecipeError(f"--set {key}: not a YAML value: {error}") from None
+        value = _bounded_yaml(text, f"--set {key}", f"--set {key}: not a YAML value")
         *parents, leaf = key.split(".")
         target = result
         for parent in parents:
@@ -92,6 +87,19 @@ def apply_overrides(values: dict[str, Any], overrides: Iterable[str]) -> dict[st
             target = child
         target[leaf] = value
     return result
+
+
+def _bounded_yaml(text: str, source: str, malformed: str) -> Any:
+    """`text` read as YAML once its size, nesting and aliases are in bounds
+    (`yaml_limits`); a RecipeError of one line naming `source` else, or starting with
+    `malformed` for malformed YAML."""
+    try:
+        check_yaml_limits(text, source)
+        return yaml.safe_load(text)
+    except YamlLimitError as error:
+        raise RecipeError(str(error)) from None
+    except yaml.YAMLError as error:
+        raise RecipeError(f"{malformed}: {one_line(error)}") from None
 
 
 class _RecipeDumper(yaml.SafeDumper):
