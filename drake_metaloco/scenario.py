@@ -212,6 +212,9 @@ def _one_line(error: BaseException) -> str:
 MAX_DURATION_S = MAX_TIME_S
 MAX_TIME_STEP_S = 0.01
 MAX_SEED = 2**31 - 1  # seeds are kept exactly in a float parameter and a torch seed
+#: The most entries of a scenario's lists, each one a block of the diagram: the shipped
+#: scenarios have up to 10 pushes, 3 blocked motors and 1 amputation.
+MAX_LIST_ENTRIES = {"pushes": 1000, "motor_faults": 100, "amputations": 100}
 
 
 def check_seed(seed: int) -> int:
@@ -240,6 +243,10 @@ def validate_scenario(scenario: Scenario) -> None:
             f"unknown robot {scenario.robot!r}; valid robots: {', '.join(robot_names())}"
         )
     robot = robot_description(scenario.robot)
+    for name, most in MAX_LIST_ENTRIES.items():  # before any entry is checked or built
+        if len(getattr(scenario, name)) > most:
+            count = len(getattr(scenario, name))
+            raise ScenarioError(f"{name} has {count} entries; at most {most} in a scenario")
     check_duration(scenario.duration_s)
     if not scenario.plant_config.time_step > 0:
         raise ScenarioError("plant_config.time_step must be positive (the plant is discrete)")

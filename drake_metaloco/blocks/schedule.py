@@ -7,6 +7,8 @@ import numpy as np
 
 #: The latest time a schedule may name (an hour: longer is not an episode of this robot).
 MAX_TIME_S = 3600.0
+#: The most knots a schedule may have (a value every 0.36 s of the longest episode).
+MAX_KNOTS = 10_000
 
 
 class ConfigError(ValueError):
@@ -30,6 +32,8 @@ def check_schedule(times_s: Sequence[float], values: Sequence[float], what: str)
     """Raises ConfigError unless the knots are as many as the values, in time order."""
     if len(times_s) == 0 or len(times_s) != len(values):
         raise ConfigError(f"{what}: times_s and values must be non-empty and equally long")
+    if len(times_s) > MAX_KNOTS:
+        raise ConfigError(f"{what}: {len(times_s)} times_s and values; at most {MAX_KNOTS}")
     for time_s in times_s:
         check_number(time_s, f"{what} times_s", 0.0, MAX_TIME_S)
     if any(later < earlier for earlier, later in zip(times_s, times_s[1:], strict=False)):
