@@ -28,6 +28,7 @@ from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner, episode_metrics
 from drake_metaloco.learning.planning.mpc_config import MpcConfig
 from drake_metaloco.learning.planning.planners import rollout_returns
+from drake_metaloco.programs.cli import thread_count
 from drake_metaloco.scenario import load_scenario
 
 
@@ -133,7 +134,7 @@ def episode(controller: MpcController, seed: int, duration_s: float) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--expert", default="default")
-    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--threads", type=thread_count, default=1)  # 1 .. cores
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--seed0", type=int, default=0)
     parser.add_argument("--duration", type=float, default=10.0)

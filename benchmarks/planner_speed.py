@@ -27,6 +27,7 @@ from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardMo
 from drake_metaloco.learning.planning import make_planner
 from drake_metaloco.learning.planning.reward import WalkingReward
 from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
+from drake_metaloco.programs.cli import thread_count
 
 ACTION_DIM = 12
 #: The authors' per-leg action box (shoulder, leg, foot), four legs.
@@ -102,7 +103,7 @@ def measure(threads: int, repeats: int) -> list[dict[str, float | str | int]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--threads", type=thread_count, nargs="+", default=[1, 2])
     parser.add_argument("--repeats", type=int, default=40)
     arguments = parser.parse_args()
     print(

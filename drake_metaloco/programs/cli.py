@@ -61,3 +61,22 @@ class ProgramParser(argparse.ArgumentParser):
 
     def error(self, message: str):  # noqa: D102 (argparse's)
         self.exit(2, f"error: {message} (--help lists the options)\n")
+
+
+def checked_threads(threads: object, flag: str = "--threads") -> int:
+    """`threads` if it is an integer from 1 to this machine's cores, else a ValueError
+    naming `flag` and that range: more threads than cores only contend (and 100 000 of
+    them crash torch)."""
+    cores = os.cpu_count() or 1
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= cores:
+        raise ValueError(f"{flag} must be in [1, {cores}] (this machine's cores), got {threads}")
+    return threads
+
+
+def thread_count(text: str) -> int:
+    """An argparse `type` for a --threads flag: `checked_threads` of the integer `text`."""
+    try:
+        return checked_threads(int(text), "it")
+    except ValueError as error:
+        message = str(error) if "cores" in str(error) else f"needs an integer, got {text!r}"
+        raise argparse.ArgumentTypeError(message) from None

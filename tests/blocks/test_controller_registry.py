@@ -1,6 +1,8 @@
 """What the controller package tells its callers: the shipped models, a model folder's robot,
 the torch threading rule, and the meta-adapter's likelihood port before its first step."""
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -24,11 +26,15 @@ def restore_threads():
     torch.set_num_threads(before)
 
 
-def test_the_threading_rule_sets_torch_and_refuses_zero(restore_threads):
+def test_the_threading_rule_sets_torch_and_refuses_zero_or_more_than_the_cores(restore_threads):
     assert set_torch_threads(1) == 1 and torch.get_num_threads() == 1
     assert set_torch_threads() == DEFAULT_TORCH_THREADS == torch.get_num_threads()
-    with pytest.raises(ControllerError, match=r"^--threads must be at least 1, got 0$"):
-        set_torch_threads(0)
+    cores = os.cpu_count() or 1
+    assert set_torch_threads(cores) == cores == torch.get_num_threads()
+    for threads in (0, cores + 1):
+        expected = rf"^--threads must be in \[1, {cores}\] \(this machine's cores\), got {threads}$"
+        with pytest.raises(ControllerError, match=expected):
+            set_torch_threads(threads)
 
 
 def test_the_shipped_models_are_listed_by_name_in_order():

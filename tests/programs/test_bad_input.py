@@ -2,6 +2,7 @@
 exit 2, one line, nothing written."""
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -26,16 +27,18 @@ def test_a_duration_out_of_a_scenarios_range_is_refused_by_simulate_and_evaluate
     assert not out.exists()
 
 
-def test_zero_threads_is_refused_by_name(tmp_path, refused):
+@pytest.mark.parametrize("threads", [0, -1, (os.cpu_count() or 1) + 1, 100_000])
+def test_threads_beyond_the_cores_are_refused_by_name(tmp_path, refused, threads):
     out = ["--out", tmp_path / "out"]
+    cores = os.cpu_count() or 1
     for program, argv in (
         (simulate, ["--output", tmp_path / "out"]),
         (train, out),
         (meta_train, ["--set", "experts=[default]", *out]),
         (evaluate, ["--study", "expert", *out]),
     ):
-        line = refused(program, ["--threads", "0", *argv])
-        assert "--threads must be at least 1, got 0" in line
+        line = refused(program, ["--threads", str(threads), *argv])
+        assert f"--threads must be in [1, {cores}] (this machine's cores), got {threads}" in line
     assert not (tmp_path / "out").exists()
 
 
@@ -175,18 +178,20 @@ def test_a_model_folders_settings_are_checked_by_file_and_field(
     assert f"{folder}/{kind}.json" in line and message in line, line
 
 
-def test_a_planner_too_large_for_memory_is_refused_before_it_runs(refused):
-    line = refused(
-        simulate,
-        [
-            "--controller",
-            "expert:default?population=100000000",
-            "--duration",
-            "0.04",
-            "--no-replay",
-        ],
-    )
-    assert "make 1030000010 model rows per step; at most 1000000" in line
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ("population=100000000", "planner option population must be in [2, 100000], got 1000"),
+        ("population=-5", "planner option population must be in [2, 100000], got -5"),
+        ("horizon=1000000000", "planner option horizon must be in [1, 1000], got 1000000000"),
+        ("iterations=1001", "planner option iterations must be in [1, 1000], got 1001"),
+        ("population=100000&horizon=1000", "model rows per step; at most 1000000"),
+        ("planner=mppi&num_sequences=0", "num_sequences must be in [1, 1000000], got 0"),
+    ],
+)
+def test_a_planner_too_large_for_memory_is_refused_before_it_runs(refused, options, message):
+    argv = ["--controller", f"expert:default?{options}", "--duration", "0.04", "--no-replay"]
+    assert message in refused(simulate, argv)
 
 
 @pytest.mark.parametrize(

@@ -37,9 +37,12 @@ def set_torch_threads(threads: int | None = None) -> int:
     """Applies the threading rule (`threads`, default `DEFAULT_TORCH_THREADS`)."""
     import torch
 
-    threads = DEFAULT_TORCH_THREADS if threads is None else int(threads)
-    if threads < 1:
-        raise ControllerError(f"--threads must be at least 1, got {threads}")
+    from drake_metaloco.programs.cli import checked_threads
+
+    try:  # from 1 to this machine's cores
+        threads = checked_threads(DEFAULT_TORCH_THREADS if threads is None else int(threads))
+    except ValueError as error:
+        raise ControllerError(str(error)) from None
     torch.set_num_threads(threads)
     return threads
 
