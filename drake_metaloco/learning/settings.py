@@ -137,11 +137,27 @@ def check_range(
         raise RecipeError(f"{name} must be in {bounds}, got {value}")
 
 
-def build(schema: type, values: dict[str, Any], where: str = "recipe") -> Any:
-    """`schema(**values)` after `check_fields` and `check_types`, its own validation
-    errors as RecipeError."""
+def check_sizes(values: Any, ranges: dict[str, tuple[float, float]], where: str) -> None:
+    """A RecipeError naming `where`.NAME and its range unless each size NAME in `ranges`
+    that `values` (a mapping or a dataclass) sets to a number is in [low, high]: checked
+    before anything of that size is allocated."""
+    for name, (low, high) in ranges.items():
+        value = values.get(name) if isinstance(values, dict) else getattr(values, name)
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            check_range(value, f"{where}.{name}" if where != "recipe" else name, low, high)
+
+
+def build(
+    schema: type,
+    values: dict[str, Any],
+    where: str = "recipe",
+    ranges: dict[str, tuple[float, float]] | None = None,
+) -> Any:
+    """`schema(**values)` after `check_fields`, `check_types` and `check_sizes` of
+    `ranges`, its own validation errors as RecipeError."""
     check_fields(schema, values, where)
     check_types(schema, values, where)
+    check_sizes(values, ranges or {}, where)
     try:
         return schema(**values)
     except (TypeError, ValueError) as error:

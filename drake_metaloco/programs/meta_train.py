@@ -106,15 +106,28 @@ class MetaTrainingRecipe:
     def from_dict(cls, values: dict[str, Any]) -> MetaTrainingRecipe:
         check_fields(cls, values)
         values = dict(values)
-        values["reptile"] = build(ReptileConfig, values.get("reptile") or {}, "reptile")
+        reptile = values.get("reptile") or {}
+        values["reptile"] = build(ReptileConfig, reptile, "reptile", REPTILE_SIZES)
         values["adaptation"] = build(AdaptationConfig, values.get("adaptation") or {}, "adaptation")
         if not isinstance(values.get("experts", []), list):
             raise MetaTrainingError(f"experts must be a list of names, got {values['experts']!r}")
-        return build(cls, values)
+        return build(cls, values, ranges={"pooled_epochs": (1, 10_000)})
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+
+#: The range of each size of the Reptile settings, checked before anything is allocated:
+#: the shipped recipes use latents of 10, batches of 500 and up to 20 000 iterations.
+REPTILE_SIZES = {
+    "latent_dim": (1, 1000),
+    "inner_batch_size": (1, 1_000_000),
+    "outer_iterations": (1, 10_000_000),
+    "inner_steps": (1, 10_000),
+    "joint_fit_steps": (0, 10_000_000),
+    "latent_fit_steps": (0, 10_000_000),
+    "log_every": (1, 10_000_000),
+}
 
 META_LOG_FILE = "meta_training_log.csv"
 META_CURVE_FILE = "meta_learning_curve.png"

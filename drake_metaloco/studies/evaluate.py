@@ -45,6 +45,7 @@ from drake_metaloco.studies.runner import (
     SERIES_DIR,
     EpisodeTask,
     EvaluationError,
+    check_counts,
     check_executor,
     run_tasks,
     series_file_name,
@@ -79,11 +80,10 @@ def evaluate(
     """
     study = get_study(study_name)
     episodes = study.default_episodes if episodes is None else episodes
-    if episodes < 1 or workers < 1:
-        raise EvaluationError("need --episodes >= 1 and --workers >= 1")
+    check_counts(episodes, workers)  # before the tasks are made
     if not 0 <= seed <= 1_000_000:  # the study's seeds are seed * 1000 + 10 000 + episode
         raise EvaluationError(f"--seed must be in [0, 1000000], got {seed}")
-    check_executor(executor)
+    check_executor(executor, ray_address)  # an unreachable cluster: refused, not waited on
     set_torch_threads(threads)  # checked (the rule's message), and this process's too
     if duration_s is not None:
         check_duration(duration_s, "--duration")  # a scenario's bounds

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import os
 import signal
 import sys
@@ -145,11 +146,56 @@ def _call_in_worker(function: Callable[[Any], Any], item: Any, threads: int | No
 
 
 EXECUTORS = ("local", "ray")
+#: Episodes per cell: a cell's seeds are 1000 apart per --seed (`registry.seeds`), so more
+#: would repeat the next seed's episodes (and 10⁹ of them fill the memory with tasks).
+MAX_EPISODES = 1000
+#: Seconds a Ray cluster's address has to answer before `evaluate` gives up on it.
+RAY_CONNECT_TIMEOUT_S = 10.0
+RAY_MISSING = "--executor ray needs Ray: pip install 'drake_metaloco[ray]'"
 
 
-def check_executor(executor: str) -> None:
+def check_counts(episodes: int, workers: int) -> None:
+    """An EvaluationError naming the flag and its range unless 1 <= episodes <=
+    MAX_EPISODES and workers >= 1."""
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise EvaluationError(f"--episodes must be in [1, {MAX_EPISODES}], got {episodes}")
+    if workers < 1:
+        raise EvaluationError(f"--workers must be at least 1, got {workers}")
+
+
+def check_executor(executor: str, address: str | None = None) -> None:
+    """An EvaluationError for an unknown executor, or a Ray cluster `address` that does
+    not answer within RAY_CONNECT_TIMEOUT_S (before any work: Ray itself waits on it)."""
     if executor not in EXECUTORS:
         raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+    if executor == "ray" and importlib.util.find_spec("ray") is None:
+        raise EvaluationError(RAY_MISSING)
+    if executor == "ray" and address and address != "auto":
+        check_reachable(address, RAY_CONNECT_TIMEOUT_S)
+
+
+def check_reachable(address: str, timeout_s: float) -> None:
+    """An EvaluationError unless a TCP connection to `address` (HOST:PORT, or
+    ray://HOST:PORT) opens within `timeout_s`, name lookup included."""
+    import concurrent.futures
+    import socket
+
+    host, colon, port = address.removeprefix("ray://").rpartition(":")
+    if not colon or not host or not port.isdigit():
+        raise EvaluationError(
+            f"--executor ray:ADDRESS needs HOST:PORT, ray://HOST:PORT or auto, got {address!r}"
+        )
+    pool = concurrent.futures.ThreadPoolExecutor(1)  # a name lookup has no timeout of its own
+    connect = pool.submit(socket.create_connection, (host.strip("[]"), int(port)), timeout_s)
+    try:
+        connect.result(timeout=timeout_s).close()
+    except (OSError, concurrent.futures.TimeoutError) as error:
+        reason = str(error) or type(error).__name__
+        raise EvaluationError(
+            f"cannot reach the Ray cluster at {address} within {timeout_s:g} s ({reason})"
+        ) from None
+    finally:
+        pool.shutdown(wait=False)
 
 
 def map_unordered(
@@ -236,9 +282,7 @@ def _ray_results(
     try:
         import ray
     except ImportError:
-        raise EvaluationError(
-            "--executor ray needs Ray: pip install 'drake_metaloco[ray]'"
-        ) from None
+        raise EvaluationError(RAY_MISSING) from None
     started_here = not ray.is_initialized()
     if started_here:
         options: dict[str, Any] = {

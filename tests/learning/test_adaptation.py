@@ -358,11 +358,14 @@ def test_the_switching_filter_keeps_a_condition_until_the_evidence_persists(meta
 @pytest.mark.parametrize(
     "settings, message",
     [
-        ({"window": 0}, "window must be positive"),
-        ({"inner_steps": -1}, "inner_steps >= 0"),
+        ({"window": 0}, r"adaptation.window must be in \[1, 10000\], got 0"),
+        ({"window": 10**9}, r"adaptation.window must be in \[1, 10000\], got 1000000000"),
+        ({"inner_steps": -1}, r"adaptation.inner_steps must be in \[0, 1000\], got -1"),
+        ({"inner_steps": 1001}, r"adaptation.inner_steps must be in \[0, 1000\], got 1001"),
+        ({"score_window": 10_001}, r"adaptation.score_window must be in \[1, 10000\]"),
         ({"switch_probability": 0.0}, r"switch_probability must be in \(0, 1\]"),
         ({"switch_probability": 1.5}, r"switch_probability must be in \(0, 1\]"),
-        ({"score_window": 0}, r"score_window must be positive \(or None\)"),
+        ({"score_window": 0}, r"adaptation.score_window must be in \[1, 10000\], got 0"),
         ({"learning_rate": 0.0}, "learning rates must be positive"),
         ({"latent_learning_rate": 0.0}, "learning rates must be positive"),
         ({"optimizer": "lbfgs"}, "optimizer must be 'adam' or 'sgd', got lbfgs"),

@@ -41,7 +41,7 @@ def test_a_study_writes_its_report_and_skips_done_episodes(tmp_path, velocity_st
 @pytest.mark.parametrize(
     "options, message",
     [
-        ({"episodes": 0}, "need --episodes >= 1"),
+        ({"episodes": 0}, r"--episodes must be in \[1, 1000\], got 0"),
         ({"seed": -1}, "--seed must be in"),
         ({"duration_s": 0.0}, "--duration must be positive and at most 3600 s, got 0.0"),
         ({"duration_s": 1e9}, "--duration must be positive and at most 3600 s, got 1000000000.0"),

@@ -1,6 +1,7 @@
 """Episode tasks and the executors: worker processes and Ray give one process's rows."""
 
 import dataclasses
+import importlib.util
 
 import pytest
 
@@ -24,7 +25,12 @@ def test_a_task_comes_back_from_its_row_and_names_its_series_file_safely():
 
 
 def test_an_unknown_executor_is_refused():
-    check_executor("ray")
+    check_executor("local")
+    if importlib.util.find_spec("ray") is not None:
+        check_executor("ray")
+    else:  # refused before any work, not at the first episode
+        with pytest.raises(EvaluationError, match="--executor ray needs Ray: pip install"):
+            check_executor("ray")
     with pytest.raises(EvaluationError, match="unknown executor 'dask'; valid: local, ray"):
         check_executor("dask")
 

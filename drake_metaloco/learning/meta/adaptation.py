@@ -37,8 +37,14 @@ from drake_metaloco.learning.models.forward_model import (
     with_latent,
 )
 from drake_metaloco.learning.models.meta_model import MetaModel
+from drake_metaloco.learning.settings import check_sizes
 
 ArrayLike = np.ndarray | Tensor
+
+
+#: The range of each size of `AdaptationConfig`: the meta controllers adapt on windows
+#: of 5 to 50 transitions in up to 20 steps, at 50 Hz.
+ADAPTATION_SIZES = {"window": (1, 10_000), "score_window": (1, 10_000), "inner_steps": (0, 1000)}
 
 
 @dataclass(frozen=True)
@@ -77,6 +83,7 @@ class AdaptationConfig:
     choose_condition: bool = True
 
     def __post_init__(self) -> None:
+        check_sizes(self, ADAPTATION_SIZES, "adaptation")  # before a window is kept
         if self.window < 1 or self.inner_steps < 0:
             raise ValueError(f"window must be positive and inner_steps >= 0 in {self}")
         if self.switch_probability is not None and not 0.0 < self.switch_probability <= 1.0:

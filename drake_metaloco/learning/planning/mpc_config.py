@@ -20,6 +20,8 @@ from drake_metaloco.learning.control_rate import CONTROL_PERIOD_S
 from drake_metaloco.learning.planning import make_planner
 from drake_metaloco.learning.planning.options import (
     DEFAULT_PLANNER,
+    MAX_MODEL_ROWS_PER_STEP,
+    check_planner_budget,
     checked_planner_options,
     planner_budget,
 )
@@ -33,10 +35,6 @@ from drake_metaloco.learning.settings import check_fields, check_range, check_ty
 #: the SpotMicro's. This package knows no robot; the robot side passes its description's.
 DEFAULT_NUM_JOINTS = 12
 DEFAULT_JOINTS_PER_LEG = 3
-
-#: Model rows one control step may evaluate (candidates × horizon × iterations): the
-#: shipped planners use 1 000 to 10 000; beyond this a step's tensors outgrow memory.
-MAX_MODEL_ROWS_PER_STEP = 1_000_000
 
 
 @dataclasses.dataclass
@@ -138,6 +136,7 @@ class MpcConfig:
         if "planner_options" not in values:
             values["planner_options"] = planner_budget(planner)
         values["planner_options"] = checked_planner_options(planner, values["planner_options"])
+        check_planner_budget(planner, values["planner_options"])
         return cls(**values)
 
 
@@ -161,6 +160,7 @@ def with_planner_overrides(config: MpcConfig, overrides: dict[str, Any]) -> MpcC
     planner = overrides.pop("planner", config.planner)
     options = dict(config.planner_options) if planner == config.planner else {}
     checked = checked_planner_options(planner, overrides)
+    check_planner_budget(planner, options | checked)  # before the planner allocates
     return dataclasses.replace(config, planner=planner, planner_options=options | checked)
 
 

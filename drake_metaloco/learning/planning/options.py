@@ -73,10 +73,26 @@ def planner_budget(planner: str) -> dict[str, Any]:
     return {name: defaults[name] for name in planner_class(planner).budget_options}
 
 
+#: The range of each size option: the shipped planners use horizons of 10 to 25,
+#: populations of 100 to 1000 and 1 to 4 iterations.
+SIZE_RANGES = {
+    "horizon": (1, 1000),
+    "population": (2, 100_000),
+    "num_sequences": (1, 1_000_000),
+    "iterations": (1, 1000),
+}
+
+#: Model rows one control step may evaluate (candidates × horizon × iterations): the
+#: shipped planners use 1 000 to 10 000; beyond this a step's tensors outgrow memory
+#: (each row holds a state, an action and their rewards: about 200 bytes).
+MAX_MODEL_ROWS_PER_STEP = 1_000_000
+
+
 def checked_planner_options(planner: Any, options: dict[str, Any]) -> dict[str, Any]:
     """`options` for the planner called `planner`, each typed as its default (an integer
-    where a number is wanted is taken); a RecipeError naming the planner or the option
-    where either is unknown or a value is of the wrong type."""
+    where a number is wanted is taken) and each size in its `SIZE_RANGES`; a RecipeError
+    naming the planner or the option where either is unknown or a value is of the wrong
+    type or out of range. The sizes together: `check_planner_budget`."""
     defaults = planner_option_defaults(planner)
     checked = {}
     for key, value in options.items():
@@ -86,4 +102,23 @@ def checked_planner_options(planner: Any, options: dict[str, Any]) -> dict[str, 
                 f"{', '.join(sorted(defaults))}"
             )
         checked[key] = typed_option("planner option", key, value, defaults[key])
+        if key in SIZE_RANGES:
+            low, high = SIZE_RANGES[key]
+            if not low <= checked[key] <= high:
+                raise RecipeError(f"planner option {key} must be in [{low}, {high}], got {value}")
     return checked
+
+
+def check_planner_budget(planner: Any, options: dict[str, Any]) -> None:
+    """A RecipeError unless the planner called `planner` with the (checked) `options`
+    evaluates at most MAX_MODEL_ROWS_PER_STEP model rows per step, estimated as
+    candidates × horizon × iterations before anything is allocated."""
+    sizes = planner_option_defaults(planner) | options
+    candidates = sizes.get("population", sizes.get("num_sequences", 1))
+    rows = candidates * sizes.get("horizon", 1) * sizes.get("iterations", 1)
+    if rows > MAX_MODEL_ROWS_PER_STEP:
+        named = {key: sizes[key] for key in SIZE_RANGES if key in sizes}
+        raise RecipeError(
+            f"the planner's options {named} make about {rows} model rows per step; at most "
+            f"{MAX_MODEL_ROWS_PER_STEP} (candidates × horizon × iterations)"
+        )
