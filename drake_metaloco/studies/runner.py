@@ -64,8 +64,11 @@ def series_of(row: dict[str, Any], out: Path) -> dict[str, np.ndarray] | None:
     file = out / SERIES_DIR / EpisodeTask(**task_fields(row)).series_name
     if not file.is_file():
         return None
-    with np.load(file, allow_pickle=False) as data:
-        return {key: data[key] for key in data.files}
+    try:  # arrays only: a pickled object in the file is refused, never run
+        with np.load(file, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (OSError, ValueError, EOFError) as error:
+        raise EvaluationError(f"{file}: not a readable series file ({error})") from None
 
 
 # Episodes ------------------------------------------------------------------------------
