@@ -133,8 +133,13 @@ def check_range(
 ) -> None:
     """Raises RecipeError unless low <= value <= high (low < value with `above_low`)."""
     if not (low < value if above_low else low <= value) or not value <= high:
-        bounds = f"{'(' if above_low else '['}{low:g}, {high:g}]"
+        bounds = f"{'(' if above_low else '['}{_number(low)}, {_number(high)}]"
         raise RecipeError(f"{name} must be in {bounds}, got {value}")
+
+
+def _number(value: float) -> str:
+    """An integer bound as it is (1000000), a float in short (1e-06)."""
+    return str(value) if isinstance(value, int) else f"{value:g}"
 
 
 def check_sizes(values: Any, ranges: dict[str, tuple[float, float]], where: str) -> None:

@@ -152,8 +152,9 @@ EXECUTORS = ("local", "ray")
 #: Episodes per cell: a cell's seeds are 1000 apart per --seed (`registry.seeds`), so more
 #: would repeat the next seed's episodes (and 10⁹ of them fill the memory with tasks).
 MAX_EPISODES = 1000
-#: Seconds a Ray cluster's address has to answer before `evaluate` gives up on it.
-RAY_CONNECT_TIMEOUT_S = 10.0
+#: Seconds a Ray cluster's address has to answer before `evaluate` gives up on it (Ray
+#: itself retries for minutes), Ray's import in a probe process included.
+RAY_CONNECT_TIMEOUT_S = 20.0
 RAY_MISSING = "--executor ray needs Ray: pip install 'drake_metaloco[ray]'"
 
 
@@ -173,8 +174,36 @@ def check_executor(executor: str, address: str | None = None) -> None:
         raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
     if executor == "ray" and importlib.util.find_spec("ray") is None:
         raise EvaluationError(RAY_MISSING)
-    if executor == "ray" and address and address != "auto":
-        check_reachable(address, RAY_CONNECT_TIMEOUT_S)
+    if executor == "ray" and address:
+        if address != "auto":  # a port nothing listens on: refused at once
+            check_reachable(address, RAY_CONNECT_TIMEOUT_S)
+        check_ray_connects(address, RAY_CONNECT_TIMEOUT_S)
+
+
+def check_ray_connects(address: str, timeout_s: float) -> None:
+    """An EvaluationError unless `ray.init(address)` succeeds within `timeout_s`, tried in
+    a process of its own that is killed at the timeout (a listening port that is no Ray
+    cluster, e.g. a proxy's, makes `ray.init` wait for minutes)."""
+    import subprocess
+
+    code = (
+        "import sys, ray; ray.init(address=sys.argv[1], log_to_driver=False, "
+        "include_dashboard=False, configure_logging=False); ray.shutdown()"
+    )
+    try:
+        result = subprocess.run(
+            [sys.executable, "-c", code, address],
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+        )
+    except subprocess.TimeoutExpired:
+        raise EvaluationError(
+            f"cannot reach the Ray cluster at {address} within {timeout_s:g} s (no answer)"
+        ) from None
+    if result.returncode != 0:
+        lines = result.stderr.strip().splitlines() or ["no message"]
+        raise EvaluationError(f"cannot reach the Ray cluster at {address}: {lines[-1][:300]}")
 
 
 def check_reachable(address: str, timeout_s: float) -> None:
