@@ -66,7 +66,7 @@ def test_meta_train_and_evaluate_apply_the_threading_rule(tmp_path, refused, thr
         ("learning_rate=.nan", "learning_rate must be a finite number, got nan"),
         ("learning_rate=-1", "learning_rate must be in (0, 1], got -1"),
         ("learning_rate=1e-3", "(YAML reads 1e-3 as text: write 1.0e-3 or 1.0e+3)"),
-        ("batch_size=0", "batch_size must be in [1, 1e+06], got 0"),
+        ("batch_size=0", "batch_size must be in [1, 1000000], got 0"),
         ("heldout_fraction=2", "heldout_fraction must be in [0, 0.9], got 2"),
         ("episode_duration_s=.nan", "episode_duration_s must be a finite number, got nan"),
         ("episode_duration_s=1.0e+9", "episode_duration_s must be positive and at most 3600 s"),

@@ -7,25 +7,31 @@ import dataclasses
 import io
 import math
 import os
+import shutil
 import string
 import tempfile
 import typing
 from pathlib import Path
 
+import torch
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drake_metaloco.learning.meta.adaptation import AdaptationConfig
+from drake_metaloco.learning.meta.adaptation import ADAPTATION_SIZES, AdaptationConfig
 from drake_metaloco.learning.meta.reptile import ReptileConfig
 from drake_metaloco.learning.planning.mpc_config import MpcConfig
+from drake_metaloco.learning.planning.options import SIZE_RANGES
 from drake_metaloco.programs import meta_train, simulate, train
-from drake_metaloco.programs.meta_train import MetaTrainingRecipe
+from drake_metaloco.programs.meta_train import REPTILE_SIZES, MetaTrainingRecipe
 from drake_metaloco.programs.train_recipe import MAX_TRAINING_SEED, TrainingConfig
 from drake_metaloco.studies import evaluate
+from drake_metaloco.studies.runner import MAX_EPISODES
+from drake_metaloco.yaml_limits import MAX_YAML_DEPTH, MAX_YAML_NODES
 
 #: Examples per test: the suite's fuzzing tries the sum of these per run (see the report).
 EXAMPLES = {"flags": 500, "training": 1000, "meta_training": 1000, "controllers": 300, "study": 500}
+EXAMPLES |= {"yaml_limits": 200, "loaders": 60, "sizes": 300}
 
 
 def fuzz(examples: int) -> settings:
@@ -176,12 +182,14 @@ BAD_DURATIONS = st.one_of(
     st.floats(max_value=0.0), st.floats(min_value=3600.001), NON_FINITE, LETTERS
 ).map(str)
 BAD_COUNTS = st.one_of(st.integers(max_value=0), LETTERS, FRACTIONAL).map(str)
+#: Threads beyond this machine's cores, as well as none or a text.
+BAD_THREADS = st.one_of(BAD_COUNTS, st.integers(min_value=(os.cpu_count() or 1) + 1).map(str))
 BAD_SEEDS = st.one_of(st.integers(max_value=-1), st.integers(min_value=2**31), LETTERS).map(str)
 
 SIMULATE_FLAGS = {
     "--duration": BAD_DURATIONS,
     "--seed": BAD_SEEDS,
-    "--threads": BAD_COUNTS,
+    "--threads": BAD_THREADS,
     "--scenario": LETTERS,
     "--controller": st.one_of(
         LETTERS, LETTERS.map("expert:".__add__), LETTERS.map("meta:".__add__)
@@ -203,14 +211,14 @@ def test_a_bad_simulate_flag_is_refused(flag_value):
 
 STUDY_FLAGS = {
     "--study": LETTERS,
-    "--episodes": BAD_COUNTS,
+    "--episodes": st.one_of(BAD_COUNTS, st.integers(min_value=MAX_EPISODES + 1).map(str)),
     "--seed": st.one_of(st.integers(max_value=-1), st.integers(min_value=1_000_001), LETTERS).map(
         str
     ),
     "--workers": BAD_COUNTS,
     "--duration": BAD_DURATIONS,
     "--executor": LETTERS,
-    "--threads": BAD_COUNTS,
+    "--threads": BAD_THREADS,
     "--rerun": LETTERS,
 }
 
@@ -229,6 +237,8 @@ def test_a_bad_evaluate_flag_is_refused(flag_value):
 
 # The shipped expert's planner (iCEM) and the meta adapter: each option's bad values.
 INTEGERS_FROM = {"horizon": 1, "population": 2, "iterations": 1, "window": 1, "inner_steps": 0}
+#: The largest each may be (beyond it: a memory estimate's or the adapter's bound).
+INTEGERS_TO = {key: SIZE_RANGES.get(key, ADAPTATION_SIZES.get(key))[1] for key in INTEGERS_FROM}
 FLOATS_IN = {  # (low, high, low included, high included)
     "discount": (0.0, 1.0, False, True),
     "elite_fraction": (0.0, 1.0, False, True),
@@ -249,7 +259,10 @@ def _bad_option_values(key: str):
     wrong_type = st.one_of(LETTERS, st.just("[1]"), st.just("{}"))
     if key in INTEGERS_FROM:
         low = INTEGERS_FROM[key]
-        return st.one_of(wrong_type, st.integers(max_value=low - 1).map(str), FRACTIONAL.map(repr))
+        above = st.integers(min_value=INTEGERS_TO[key] + 1).map(str)
+        return st.one_of(
+            wrong_type, st.integers(max_value=low - 1).map(str), above, FRACTIONAL.map(repr)
+        )
     if key in FLAGS:
         return st.one_of(wrong_type, st.integers().map(str))
     low, high, low_in, high_in = FLOATS_IN[key]
@@ -275,3 +288,124 @@ def test_a_bad_controller_option_is_refused_by_name(option):
     argv = ["--controller", f"{controller}?{key}={value}", "--no-replay", "--duration", "0.04"]
     line = refused_leaving_nothing(simulate, argv)
     assert key in line or "model rows per step" in line, line
+
+
+# YAML beyond its limits ------------------------------------------------------------------
+
+
+@st.composite
+def yaml_beyond_a_limit(draw) -> tuple[str, str]:
+    """YAML text past one limit, and the limit's name: an alias bomb of random width and
+    depth, flow or block nesting of random depth and kind."""
+    kind = draw(st.sampled_from(["alias", "flow", "block"]))
+    if kind == "alias":
+        width = draw(st.integers(2, 12))
+        levels = next(n for n in range(1, 60) if width ** (n + 1) > MAX_YAML_NODES)
+        lines = ["l0: &l0 [" + ", ".join(["x"] * width) + "]"]
+        for i in range(1, draw(st.integers(levels, levels + 3)) + 1):
+            lines.append(f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * width) + "]")
+        return "\n".join(lines) + "\n", "alias-expansion limit"
+    depth = draw(st.integers(MAX_YAML_DEPTH + 1, 3000 if kind == "flow" else 200))
+    if kind == "flow":
+        opens = draw(st.lists(st.sampled_from(["[", "{a: "]), min_size=depth, max_size=depth))
+        closes = "".join("]" if bracket == "[" else "}" for bracket in reversed(opens))
+        return "seed: " + "".join(opens) + closes + "\n", "nesting limit"
+    return "".join(
+        " " * i + f"k{i}:\n" for i in range(depth)
+    ) + " " * depth + "v\n", "nesting limit"
+
+
+@fuzz(EXAMPLES["yaml_limits"])
+@given(yaml_beyond_a_limit(), st.sampled_from(["scenario-text", "recipe", "set"]))
+def test_yaml_beyond_a_limit_is_refused_by_the_limit(text_limit, where):
+    text, limit = text_limit
+    with tempfile.TemporaryDirectory() as folder:
+        recipe = Path(folder) / "recipe.yaml"
+        recipe.write_text(text)
+        if where == "scenario-text":
+            argv = ["--controller", "stand", "--no-replay", "--scenario-text", text]
+            line = refused_leaving_nothing(simulate, argv)
+        elif where == "recipe":
+            line = refused_leaving_nothing(train, ["--recipe", str(recipe), "--out", "{OUT}"])
+        else:
+            line = refused_leaving_nothing(train, ["--set", f"seed={text}", "--out", "{OUT}"])
+    assert limit in line, line
+
+
+# Files with a pickle payload --------------------------------------------------------------
+
+
+class Payload:
+    """Unpickled, calls `function(*arguments)`: here, writes a marker file."""
+
+    def __init__(self, function, *arguments) -> None:
+        self.function, self.arguments = function, arguments
+
+    def __reduce__(self):
+        return (self.function, self.arguments)
+
+
+SHIPPED = Path(__file__).resolve().parents[2] / "models" / "learned"
+WEIGHTS = {"expert": ("experts/default", "model.pt"), "meta": ("meta/frictions", "meta_model.pt")}
+
+
+@fuzz(EXAMPLES["loaders"])
+@given(
+    st.sampled_from(sorted(WEIGHTS)),
+    st.sampled_from(["metadata", "state_dict", "format", "extra"]),
+    st.sampled_from(["open", "os_system", "eval"]),
+)
+def test_weights_with_a_payload_anywhere_are_refused_and_never_run(kind, where, how):
+    with tempfile.TemporaryDirectory() as folder:
+        marker = Path(folder) / "RAN"
+        payload = {
+            "open": Payload(open, str(marker), "w"),
+            "os_system": Payload(os.system, f"touch {marker}"),
+            "eval": Payload(eval, f"open({str(marker)!r}, 'w')"),
+        }[how]
+        model = Path(folder) / "model"
+        shutil.copytree(SHIPPED / WEIGHTS[kind][0], model)
+        path = model / WEIGHTS[kind][1]
+        contents = torch.load(path, weights_only=True)
+        if where == "state_dict":
+            contents["state_dict"] = {**contents["state_dict"], "x": payload}
+        else:
+            contents[where] = payload
+        torch.save(contents, path)
+        argv = ["--controller", f"{kind}:{model}", "--no-replay", "--duration", "0.04"]
+        stderr = io.StringIO()
+        with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+            assert simulate.main(argv) == 2
+        lines = stderr.getvalue().strip().splitlines()
+        assert len(lines) == 1 and str(path) in lines[0] and "refused" in lines[0], lines
+        assert not marker.exists()
+
+
+# Sizes beyond a memory estimate -------------------------------------------------------------
+
+
+META_SIZES = {f"reptile.{key}": bounds for key, bounds in REPTILE_SIZES.items()} | {
+    f"adaptation.{key}": bounds for key, bounds in ADAPTATION_SIZES.items()
+}
+TRAINING_SIZES = {f"mpc.planner_options.{key}": bounds for key, bounds in SIZE_RANGES.items()}
+TRAINING_SIZES.pop("mpc.planner_options.num_sequences")  # not an option of the default planner
+
+
+@st.composite
+def size_beyond(draw, sizes: dict[str, tuple[int, int]]) -> tuple[str, int]:
+    name = draw(st.sampled_from(sorted(sizes)))
+    low, high = sizes[name]
+    return name, draw(st.one_of(st.integers(max_value=low - 1), st.integers(min_value=high + 1)))
+
+
+@fuzz(EXAMPLES["sizes"])
+@given(st.one_of(size_beyond(META_SIZES), size_beyond(TRAINING_SIZES)))
+def test_a_size_beyond_its_range_is_refused_by_name_before_allocation(setting):
+    name, value = setting
+    if name.startswith("mpc."):
+        argv = ["--set", f"{name}={value}", "--out", "{OUT}"]
+        line = refused_leaving_nothing(train, argv)
+    else:
+        argv = ["--set", "experts=[default]", "--set", f"{name}={value}", "--out", "{OUT}"]
+        line = refused_leaving_nothing(meta_train, argv)
+    assert f"{name.rpartition('.')[2]} must be in [" in line, line
