@@ -253,7 +253,7 @@ class Trainer:
         try:  # tensors and plain values only: nothing in the file runs
             checkpoint = safe_torch_load(path, "training checkpoint")
         except ValueError as error:
-            raise TrainingError(f"cannot resume {self.out}: {error}") from None
+            raise TrainingError(f"cannot read checkpoint {error}") from None
         if not isinstance(checkpoint, dict) or checkpoint.get("format") != (
             "drake_metaloco.training_checkpoint"
         ):
