@@ -3,6 +3,7 @@ files, recipes, --set values), scenario lists too long, sizes beyond a memory es
 and an unreachable Ray cluster are each refused in one line naming the limit, exit 2,
 quickly and before anything is written."""
 
+import shutil
 import socket
 import time
 from pathlib import Path
@@ -191,3 +192,11 @@ def test_the_reachability_probe_names_the_address_and_times_out():
         server.bind(("127.0.0.1", 0))
         server.listen()
         check_reachable(f"ray://127.0.0.1:{server.getsockname()[1]}", 2.0)
+
+
+def test_a_model_settings_file_nested_too_deep_is_refused_by_name(refused, tmp_path):
+    folder = tmp_path / "expert"
+    shutil.copytree(Path(__file__).resolve().parents[2] / "models/learned/experts/default", folder)
+    (folder / "expert.json").write_text("[" * 200_000 + "]" * 200_000)
+    line = refused(simulate, ["--controller", f"expert:{folder}", "--no-replay"])
+    assert f"{folder / 'expert.json'} nests its JSON too deep" in line, line

@@ -59,6 +59,8 @@ def read_model_settings(path: Path, required: tuple[str, ...]) -> dict[str, Any]
         values = json.loads(read_text_file(path, str(path), "JSON"))
     except json.JSONDecodeError as error:
         raise ValueError(f"{path} is not valid JSON: {error}") from None
+    except RecursionError:  # JSON has no depth limit of its own
+        raise ValueError(f"{path} nests its JSON too deep to be a model's settings") from None
     if not isinstance(values, dict):
         raise ValueError(f"{path} must hold a mapping, got {type(values).__name__}")
     missing = [name for name in required if name not in values]
