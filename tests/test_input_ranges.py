@@ -90,3 +90,28 @@ def test_unknown_reward_options_list_the_valid_ones(tmp_path):
     assert result.returncode == 2
     assert "no_such_key" in result.stderr and "velocity_scale" in result.stderr
     assert "Traceback" not in result.stderr and not (tmp_path / "run").exists()
+
+
+BOMB = (
+    "{"
+    + ", ".join(
+        ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+        + [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 10)]
+    )
+    + "}"
+)
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--scenario-text", BOMB], "(the YAML alias-expansion limit)"),
+        (["--scenario-text", "[" * 20_000 + "]" * 20_000], "(the YAML nesting limit)"),
+        (["--threads", "100000"], "--threads must be in [1, "),
+        (["--controller", "expert:default?horizon=1000000000"], "horizon must be in [1, 1000]"),
+    ],
+)
+def test_input_that_would_cost_without_bound_is_refused_as_a_user_meets_it(flags, message):
+    result = _run("simulate", "--controller", "stand", "--no-replay", *flags)
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
