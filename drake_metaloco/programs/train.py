@@ -67,10 +67,7 @@ from drake_metaloco.programs.recipes import (
     recipe_parser,
     recipe_text,
 )
-from drake_metaloco.programs.train_recipe import (
-    TrainingConfig,
-    TrainingError,
-)
+from drake_metaloco.programs.train_recipe import TrainingConfig, TrainingError
 from drake_metaloco.robots import RobotDescription, robot_description
 from drake_metaloco.scenario import ScenarioError, load_scenario
 
