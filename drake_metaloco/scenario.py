@@ -21,6 +21,7 @@ from drake_metaloco.blocks.perturbations.push import PushConfig
 from drake_metaloco.blocks.plant import default_plant_config
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
 from drake_metaloco.robots import DEFAULT_ROBOT, mirrored_name, robot_description, robot_names
+from drake_metaloco.yaml_limits import YamlLimitError, check_yaml_limits, read_limited_text
 
 __all__ = [  # the block configs a scenario is made of, importable from here too
     "AmputationConfig",
@@ -80,8 +81,12 @@ def scenario_descriptions(filename: Path | None = None) -> dict[str, str]:
 def _read_yaml(path: Path) -> dict:
     if not Path(path).is_file():
         raise ScenarioError(f"scenario file {path} does not exist")
-    try:
+    try:  # bounded before Drake parses it: size, nesting, aliases (`yaml_limits`)
+        label = f"scenario file {path}"
+        check_yaml_limits(read_limited_text(path, label), label)
         data = yaml_load_file(str(path))
+    except YamlLimitError as error:
+        raise ScenarioError(str(error)) from None
     except Exception as error:  # Drake raises RuntimeError; yaml-cpp errors vary.
         raise ScenarioError(f"malformed YAML in {path}: {_one_line(error)}") from None
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
@@ -114,7 +119,10 @@ def load_scenario(
         raise _invalid(name, str(path), _read_yaml(path)[name], error) from None
     if text is not None:
         try:
+            check_yaml_limits(text, "--scenario-text")
             scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+        except YamlLimitError as error:
+            raise ScenarioError(str(error)) from None
         except Exception as error:
             raise _invalid(name, "--scenario-text", text, error) from None
     validate_scenario(scenario)
@@ -204,6 +212,9 @@ def _one_line(error: BaseException) -> str:
 MAX_DURATION_S = MAX_TIME_S
 MAX_TIME_STEP_S = 0.01
 MAX_SEED = 2**31 - 1  # seeds are kept exactly in a float parameter and a torch seed
+#: The most entries of a scenario's lists, each one a block of the diagram: the shipped
+#: scenarios have up to 10 pushes, 3 blocked motors and 1 amputation.
+MAX_LIST_ENTRIES = {"pushes": 1000, "motor_faults": 100, "amputations": 100}
 
 
 def check_seed(seed: int) -> int:
@@ -232,6 +243,10 @@ def validate_scenario(scenario: Scenario) -> None:
             f"unknown robot {scenario.robot!r}; valid robots: {', '.join(robot_names())}"
         )
     robot = robot_description(scenario.robot)
+    for name, most in MAX_LIST_ENTRIES.items():  # before any entry is checked or built
+        if len(getattr(scenario, name)) > most:
+            count = len(getattr(scenario, name))
+            raise ScenarioError(f"{name} has {count} entries; at most {most} in a scenario")
     check_duration(scenario.duration_s)
     if not scenario.plant_config.time_step > 0:
         raise ScenarioError("plant_config.time_step must be positive (the plant is discrete)")

@@ -14,6 +14,8 @@ import typing
 from pathlib import Path
 from typing import Any
 
+from drake_metaloco.yaml_limits import YamlLimitError, read_limited_text
+
 
 class RecipeError(ValueError):
     """A recipe file or override that cannot be read, or names an unknown setting."""
@@ -22,10 +24,13 @@ class RecipeError(ValueError):
 def read_text_file(
     path: Path, label: str, text_format: str, error: type[ValueError] = ValueError
 ) -> str:
-    """The text of the settings file `path`; one that cannot be read or is not UTF-8 text
-    raises `error`, calling the file `label` and naming `text_format` (JSON, YAML)."""
+    """The text of the settings file `path`; one that cannot be read, is not UTF-8 text
+    or is longer than MAX_YAML_CHARS (only that much is read) raises `error`, calling the
+    file `label` and naming `text_format` (JSON, YAML)."""
     try:
-        return Path(path).read_text()
+        return read_limited_text(path, label)
+    except YamlLimitError as problem:
+        raise error(str(problem)) from None
     except OSError as problem:
         raise error(f"cannot read {label}: {problem.strerror or problem}") from None
     except UnicodeDecodeError:
@@ -128,15 +133,36 @@ def check_range(
 ) -> None:
     """Raises RecipeError unless low <= value <= high (low < value with `above_low`)."""
     if not (low < value if above_low else low <= value) or not value <= high:
-        bounds = f"{'(' if above_low else '['}{low:g}, {high:g}]"
+        bounds = f"{'(' if above_low else '['}{_number(low)}, {_number(high)}]"
         raise RecipeError(f"{name} must be in {bounds}, got {value}")
 
 
-def build(schema: type, values: dict[str, Any], where: str = "recipe") -> Any:
-    """`schema(**values)` after `check_fields` and `check_types`, its own validation
-    errors as RecipeError."""
+def _number(value: float) -> str:
+    """An integer bound as it is (1000000), a float in short (1e-06)."""
+    return str(value) if isinstance(value, int) else f"{value:g}"
+
+
+def check_sizes(values: Any, ranges: dict[str, tuple[float, float]], where: str) -> None:
+    """A RecipeError naming `where`.NAME and its range unless each size NAME in `ranges`
+    that `values` (a mapping or a dataclass) sets to a number is in [low, high]: checked
+    before anything of that size is allocated."""
+    for name, (low, high) in ranges.items():
+        value = values.get(name) if isinstance(values, dict) else getattr(values, name)
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            check_range(value, f"{where}.{name}" if where != "recipe" else name, low, high)
+
+
+def build(
+    schema: type,
+    values: dict[str, Any],
+    where: str = "recipe",
+    ranges: dict[str, tuple[float, float]] | None = None,
+) -> Any:
+    """`schema(**values)` after `check_fields`, `check_types` and `check_sizes` of
+    `ranges`, its own validation errors as RecipeError."""
     check_fields(schema, values, where)
     check_types(schema, values, where)
+    check_sizes(values, ranges or {}, where)
     try:
         return schema(**values)
     except (TypeError, ValueError) as error:

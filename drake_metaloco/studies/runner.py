@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import os
 import signal
 import sys
@@ -63,8 +64,11 @@ def series_of(row: dict[str, Any], out: Path) -> dict[str, np.ndarray] | None:
     file = out / SERIES_DIR / EpisodeTask(**task_fields(row)).series_name
     if not file.is_file():
         return None
-    with np.load(file, allow_pickle=False) as data:
-        return {key: data[key] for key in data.files}
+    try:  # arrays only: a pickled object in the file is refused, never run
+        with np.load(file, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (OSError, ValueError, EOFError) as error:
+        raise EvaluationError(f"{file}: not a readable series file ({error})") from None
 
 
 # Episodes ------------------------------------------------------------------------------
@@ -145,11 +149,85 @@ def _call_in_worker(function: Callable[[Any], Any], item: Any, threads: int | No
 
 
 EXECUTORS = ("local", "ray")
+#: Episodes per cell: a cell's seeds are 1000 apart per --seed (`registry.seeds`), so more
+#: would repeat the next seed's episodes (and 10⁹ of them fill the memory with tasks).
+MAX_EPISODES = 1000
+#: Seconds a Ray cluster's address has to answer before `evaluate` gives up on it (Ray
+#: itself retries for minutes), Ray's import in a probe process included.
+RAY_CONNECT_TIMEOUT_S = 20.0
+RAY_MISSING = "--executor ray needs Ray: pip install 'drake_metaloco[ray]'"
 
 
-def check_executor(executor: str) -> None:
+def check_counts(episodes: int, workers: int) -> None:
+    """An EvaluationError naming the flag and its range unless 1 <= episodes <=
+    MAX_EPISODES and workers >= 1."""
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise EvaluationError(f"--episodes must be in [1, {MAX_EPISODES}], got {episodes}")
+    if workers < 1:
+        raise EvaluationError(f"--workers must be at least 1, got {workers}")
+
+
+def check_executor(executor: str, address: str | None = None) -> None:
+    """An EvaluationError for an unknown executor, or a Ray cluster `address` that does
+    not answer within RAY_CONNECT_TIMEOUT_S (before any work: Ray itself waits on it)."""
     if executor not in EXECUTORS:
         raise EvaluationError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+    if executor == "ray" and importlib.util.find_spec("ray") is None:
+        raise EvaluationError(RAY_MISSING)
+    if executor == "ray" and address:
+        if address != "auto":  # a port nothing listens on: refused at once
+            check_reachable(address, RAY_CONNECT_TIMEOUT_S)
+        check_ray_connects(address, RAY_CONNECT_TIMEOUT_S)
+
+
+def check_ray_connects(address: str, timeout_s: float) -> None:
+    """An EvaluationError unless `ray.init(address)` succeeds within `timeout_s`, tried in
+    a process of its own that is killed at the timeout (a listening port that is no Ray
+    cluster, e.g. a proxy's, makes `ray.init` wait for minutes)."""
+    import subprocess
+
+    code = (
+        "import sys, ray; ray.init(address=sys.argv[1], log_to_driver=False, "
+        "include_dashboard=False, configure_logging=False); ray.shutdown()"
+    )
+    try:
+        result = subprocess.run(
+            [sys.executable, "-c", code, address],
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+        )
+    except subprocess.TimeoutExpired:
+        raise EvaluationError(
+            f"cannot reach the Ray cluster at {address} within {timeout_s:g} s (no answer)"
+        ) from None
+    if result.returncode != 0:
+        lines = result.stderr.strip().splitlines() or ["no message"]
+        raise EvaluationError(f"cannot reach the Ray cluster at {address}: {lines[-1][:300]}")
+
+
+def check_reachable(address: str, timeout_s: float) -> None:
+    """An EvaluationError unless a TCP connection to `address` (HOST:PORT, or
+    ray://HOST:PORT) opens within `timeout_s`, name lookup included."""
+    import concurrent.futures
+    import socket
+
+    host, colon, port = address.removeprefix("ray://").rpartition(":")
+    if not colon or not host or not port.isdigit():
+        raise EvaluationError(
+            f"--executor ray:ADDRESS needs HOST:PORT, ray://HOST:PORT or auto, got {address!r}"
+        )
+    pool = concurrent.futures.ThreadPoolExecutor(1)  # a name lookup has no timeout of its own
+    connect = pool.submit(socket.create_connection, (host.strip("[]"), int(port)), timeout_s)
+    try:
+        connect.result(timeout=timeout_s).close()
+    except (OSError, concurrent.futures.TimeoutError) as error:
+        reason = str(error) or type(error).__name__
+        raise EvaluationError(
+            f"cannot reach the Ray cluster at {address} within {timeout_s:g} s ({reason})"
+        ) from None
+    finally:
+        pool.shutdown(wait=False)
 
 
 def map_unordered(
@@ -236,9 +314,7 @@ def _ray_results(
     try:
         import ray
     except ImportError:
-        raise EvaluationError(
-            "--executor ray needs Ray: pip install 'drake_metaloco[ray]'"
-        ) from None
+        raise EvaluationError(RAY_MISSING) from None
     started_here = not ray.is_initialized()
     if started_here:
         options: dict[str, Any] = {
