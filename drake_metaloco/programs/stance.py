@@ -261,6 +261,48 @@ def optimize_three_leg_stance(
     )
 
 
+def blocked_joint_stance(
+    robot: RobotDescription, blocked: dict[int, float], search_half_range: float = 0.3
+) -> np.ndarray:
+    """The nominal pose with each blocked joint (index: angle) where it is and the free
+    joints of its leg moved, within `search_half_range` of nominal, to put that leg's
+    foot as near its nominal place (relative to the base) as they can: the box centre of
+    a planner that walks with the fault."""
+    nominal = robot.nominal_joint_positions()
+    positions = nominal.copy()
+    for index, angle in blocked.items():
+        positions[index] = angle
+    kinematics = _kinematics(robot, None)
+    kinematics.set(nominal, 1.0)
+    nominal_feet = kinematics.feet()
+    per_leg = robot.joints_per_leg
+    for leg in sorted({index // per_leg for index in blocked}):
+        joints = [leg * per_leg + k for k in range(per_leg) if leg * per_leg + k not in blocked]
+        if not joints:
+            continue
+
+        def foot_error(free: np.ndarray, leg: int = leg, joints: list[int] = joints) -> float:
+            trial = positions.copy()
+            trial[joints] = free
+            kinematics.set(trial, 1.0)
+            return float(np.sum((kinematics.feet()[leg] - nominal_feet[leg]) ** 2))
+
+        low = np.maximum(
+            nominal[joints] - search_half_range, robot.joint_position_lower_limits()[joints]
+        )
+        high = np.minimum(
+            nominal[joints] + search_half_range, robot.joint_position_upper_limits()[joints]
+        )
+        result = minimize(
+            foot_error,
+            nominal[joints],
+            method="L-BFGS-B",
+            bounds=list(zip(low, high, strict=True)),
+        )
+        positions[joints] = np.clip(result.x, low, high)
+    return positions
+
+
 def _feet_down(
     joint_positions: np.ndarray, missing_leg: str, base_height: float, robot: RobotDescription
 ) -> np.ndarray:

@@ -114,3 +114,36 @@ def test_a_working_knee_caught_nearly_still_is_not_a_lost_leg():
     # Seed 7003 on flat ground: the front-left knee read 5.7e-6 rad/s at a reversal.
     assert not _judge_one_step(5.7e-6)
     assert _judge_one_step(0.0)  # a locked knee reads exactly zero
+
+
+@pytest.mark.parametrize(
+    "joint, offset_rad, share",
+    [
+        ("front_left_hip_pitch", 0.35, 0.7),
+        ("rear_right_knee", -0.35, 0.7),
+        ("rear_left_hip_roll", 0.35, 1.0),  # pitch and knee cannot undo a sideways swing
+    ],
+)
+def test_a_blocked_joints_stance_brings_its_foot_back_toward_its_nominal_place(
+    joint, offset_rad, share
+):
+    from drake_metaloco.programs.stance import _kinematics, blocked_joint_stance
+
+    index = ROBOT.joint_index(joint)
+    nominal = ROBOT.nominal_joint_positions()
+    blocked = nominal.copy()
+    blocked[index] += offset_rad
+    stance = blocked_joint_stance(ROBOT, {index: blocked[index]})
+    leg = index // ROBOT.joints_per_leg
+    kinematics = _kinematics(ROBOT, None)
+
+    def foot(pose):
+        kinematics.set(pose, 1.0)
+        return kinematics.feet()[leg]
+
+    assert stance[index] == blocked[index]  # the blocked joint stays where it is
+    others = np.arange(ROBOT.num_joints) // ROBOT.joints_per_leg != leg
+    np.testing.assert_array_equal(stance[others], nominal[others])  # other legs nominal
+    assert np.linalg.norm(foot(stance) - foot(nominal)) < share * np.linalg.norm(
+        foot(blocked) - foot(nominal)
+    )

@@ -27,7 +27,7 @@ ANY_LEG = "any_leg"
 #: detector, planning with each blocked joint held where it is, and a knee locked far
 #: from its nominal angle taken for a blocked motor rather than a lost leg.
 ADAPTIVE = "adaptive"
-ADAPTIVE_OPTIONS = "meta=four_conditions&fault_aware=true&blocked_knee_offset_rad=0.27"
+ADAPTIVE_OPTIONS = "meta=four_conditions&fault_aware=true&fault_stance=true&blocked_knee_offset_rad=0.27"
 LEARNED_PREFIXES = ("expert:", "meta:")
 DEFAULT_CONTROLLER = "expert:default"
 
@@ -207,14 +207,15 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     detector_defaults = LegLossDetectorConfig()
     detector_keys = tuple(field.name for field in dataclasses.fields(LegLossDetectorConfig))
     chosen, rest = split_options(
-        query, ("four_legged", "hold_first_step", "fault_aware", "meta", *detector_keys)
+        query,
+        ("four_legged", "hold_first_step", "fault_aware", "fault_stance", "meta", *detector_keys),
     )
     mpc_overrides, rest = split_options("&".join(rest), MPC_OPTION_NAMES)
     planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
     if rest:
         raise ControllerError(
             f"bad {ANY_LEG} option {rest[0]!r}; options are KEY=VALUE with KEY four_legged, "
-            "hold_first_step, fault_aware, meta (a meta-model walking on four legs), "
+            "hold_first_step, fault_aware, fault_stance, meta (a meta-model walking on four legs), "
             f"one of {', '.join(detector_keys)} (the detector's), "
             f"{', '.join(PLANNER_OPTION_NAMES)} (the planner's) or "
             f"{', '.join(MPC_OPTION_NAMES)} (the four-legged box centre's, the recovery's)"
@@ -226,6 +227,9 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
             "option", "hold_first_step", chosen.pop("hold_first_step", True), True
         )
         fault_aware = typed_option("option", "fault_aware", chosen.pop("fault_aware", False), True)
+        fault_stance = typed_option(
+            "option", "fault_stance", chosen.pop("fault_stance", False), True
+        )
         detector = LegLossDetectorConfig(
             **{
                 key: typed_option("option", key, value, getattr(detector_defaults, key))
@@ -263,6 +267,7 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
             four_legged_meta=four_legged_meta,
             hold_first_step=hold_first_step,
             fault_aware=fault_aware,
+            fault_stance=fault_stance,
             detector_config=detector,
             device=device,
             robot=robot,

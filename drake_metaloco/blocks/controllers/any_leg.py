@@ -119,6 +119,7 @@ class LegLossMpc(JointTargetController):
         four_legged: str,
         first_step_knee_nudge_rad: float | None = None,
         fault_aware: bool = False,
+        fault_stance: bool = False,
         adaptive_four_legged: tuple[ForwardModel, MpcConfig] | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
@@ -177,6 +178,7 @@ class LegLossMpc(JointTargetController):
             self.DeclareVectorInputPort("blocked_joints", robot.num_joints) if fault_aware else None
         )
         self._pinned_planners: dict[tuple, Planner] = {}
+        self._fault_stance = fault_stance
         # (warm start, planned in the mirror image) and the step times.
         self._warm_start_index = self.DeclareAbstractState(AbstractValue.Make((None, False)))
         self._step_times_index = self.DeclareAbstractState(AbstractValue.Make([]))
@@ -247,6 +249,12 @@ class LegLossMpc(JointTargetController):
         key = (id(member), tuple(joints), tuple(angles))
         if key not in self._pinned_planners:
             lower, upper = (bound.cpu().numpy().copy() for bound in _box(member.planner))
+            if self._fault_stance:
+                from drake_metaloco.programs.stance import blocked_joint_stance
+
+                stance = blocked_joint_stance(self.robot, dict(zip(joints, angles, strict=True)))
+                shift = stance - self.robot.nominal_joint_positions()
+                lower, upper = lower + shift, upper + shift
             lower[joints] = upper[joints] = angles
             self._pinned_planners[key] = make_mpc_planner(
                 member.model,
@@ -323,6 +331,7 @@ class LegLossController(Diagram):
         hold_first_step: bool = True,
         detector_config: LegLossDetectorConfig | None = None,
         fault_aware: bool = False,
+        fault_stance: bool = False,
         four_legged_meta: tuple[MetaModel, MpcConfig, AdaptationConfig] | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
@@ -342,6 +351,7 @@ class LegLossController(Diagram):
                 four_legged=four_legged,
                 first_step_knee_nudge_rad=nudge,
                 fault_aware=fault_aware,
+                fault_stance=fault_stance,
                 adaptive_four_legged=None
                 if four_legged_meta is None
                 else (four_legged_meta[0].model, four_legged_meta[1]),
