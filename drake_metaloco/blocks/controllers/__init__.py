@@ -27,7 +27,13 @@ ANY_LEG = "any_leg"
 #: detector, planning with each blocked joint held where it is, and a knee locked far
 #: from its nominal angle taken for a blocked motor rather than a lost leg.
 ADAPTIVE = "adaptive"
-ADAPTIVE_OPTIONS = "meta=four_conditions&fault_aware=true&fault_stance=true&blocked_knee_offset_rad=0.27"
+ADAPTIVE_SETTINGS = {
+    "meta": "four_conditions",
+    "fault_aware": "true",
+    "fault_stance": "true",
+    "blocked_knee_offset_rad": "0.27",
+}
+ADAPTIVE_OPTIONS = "&".join(f"{key}={value}" for key, value in ADAPTIVE_SETTINGS.items())
 LEARNED_PREFIXES = ("expert:", "meta:")
 DEFAULT_CONTROLLER = "expert:default"
 
