@@ -13,7 +13,6 @@ repeats of the MPC step median and of the episode's real-time factor.
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import sys
@@ -25,6 +24,8 @@ from drake_metaloco.blocks.controllers import ControllerError, make_controller
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
 from drake_metaloco.programs.artifacts import atomic_write_text
+from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import output_path, outputs_refused
 from drake_metaloco.programs.simulate import scenario_controller
 from drake_metaloco.scenario import DEFAULT_ROBOT, load_scenario, scenario_names
 from drake_metaloco.studies.three_legs import ANY_LEG_CONTROLLER, ANY_LEG_REAL_TIME
@@ -41,6 +42,9 @@ EXTRA_CONTROLLERS = (
     "meta:four_conditions",
     "meta:three_legs",
 )
+
+#: The report's folder: the one shipped folder this benchmark writes.
+REPORT_FOLDER = "results/controller_speed"
 
 
 def shipped_controllers() -> dict[str, str]:
@@ -65,12 +69,16 @@ def measure(controller: str, scenario: str, seconds: float) -> tuple[float | Non
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ProgramParser(
+        prog="python benchmarks/controller_speed.py", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument("--seconds", type=float, default=2.0, help="simulated per measurement")
     parser.add_argument("--repeats", type=int, default=3, help="measurements per cell")
     parser.add_argument("--controllers", nargs="+", default=None, help="default: the shipped")
-    parser.add_argument("--out", type=Path, default=Path("results/controller_speed"))
+    parser.add_argument("--out", type=output_path, default=Path(f"{REPORT_FOLDER}"))
     args = parser.parse_args(argv)
+    if outputs_refused(parser, args, {"--out": [REPORT_FOLDER]}):
+        return 2
     if not args.seconds > 0:
         print(f"--seconds must be positive, got {args.seconds}", file=sys.stderr)
         return 2

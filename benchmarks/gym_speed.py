@@ -13,7 +13,6 @@ beside it, since a second busy process changes the figure.
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import sys
@@ -24,9 +23,14 @@ import numpy as np
 import torch
 
 from drake_metaloco.programs.artifacts import atomic_write_text
+from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import output_path, outputs_refused
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from peers import cpu_name  # noqa: E402  (benchmarks/ is not a package)
+
+#: The report's folder: the one shipped folder this benchmark writes.
+REPORT_FOLDER = "results/gym_speed"
 
 
 def steps_per_second(scenario: str, steps: int, repeats: int, seed: int = 0) -> list[float]:
@@ -52,12 +56,16 @@ def steps_per_second(scenario: str, steps: int, repeats: int, seed: int = 0) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ProgramParser(
+        prog="python benchmarks/gym_speed.py", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument("--scenario", default="default", help="the scenario to step")
     parser.add_argument("--steps", type=int, default=2000, help="steps per measurement")
     parser.add_argument("--repeats", type=int, default=3, help="measurements")
-    parser.add_argument("--out", type=Path, default=Path("results/gym_speed"), help="report")
+    parser.add_argument("--out", type=output_path, default=Path(REPORT_FOLDER), help="report")
     args = parser.parse_args(argv)
+    if outputs_refused(parser, args, {"--out": [REPORT_FOLDER]}):
+        return 2
     if args.steps < 1 or args.repeats < 1:
         print("--steps and --repeats must be at least 1", file=sys.stderr)
         return 2

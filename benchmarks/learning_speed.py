@@ -26,6 +26,12 @@ from typing import Any
 
 import numpy as np
 
+from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import output_path, outputs_refused
+
+#: The report's folder: the one shipped folder this benchmark writes.
+REPORT_FOLDER = "results/learning_speed"
+
 FIELDS = (
     "label",
     "recipe",
@@ -152,7 +158,7 @@ def write_report(rows: list[dict[str, Any]], out: Path, target: float, window: i
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ProgramParser(
         prog="python benchmarks/learning_speed.py", description=__doc__.split("\n\n")[0]
     )
     source = parser.add_mutually_exclusive_group(required=True)
@@ -177,13 +183,16 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-episodes", type=int, default=100, help="give up after these")
     parser.add_argument("--workers", type=int, default=1, help="seeds trained at once")
     parser.add_argument(
-        "--out", type=Path, default=Path("results/learning_speed"), help="runs.csv, report.md"
+        "--out", type=output_path, default=Path(REPORT_FOLDER), help="runs.csv, report.md"
     )
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if outputs_refused(parser, args, {"--out": [REPORT_FOLDER]}):
+        return 2
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from peers import cpu_name
 

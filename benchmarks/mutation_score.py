@@ -16,7 +16,6 @@ includes) and each survivor's name to DIR/survivors.md, with the commit it was m
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
@@ -24,6 +23,8 @@ from collections import Counter
 from pathlib import Path
 
 from drake_metaloco.programs.artifacts import atomic_write_text
+from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import output_path, outputs_refused
 
 #: The module groups, as prefixes of a mutated file's path below the mutants folder.
 GROUPS = (
@@ -33,6 +34,9 @@ GROUPS = (
     "drake_metaloco/learning/meta/adaptation.py",
     "drake_metaloco/episode.py",
 )
+
+#: The report's folder: the one shipped folder this benchmark writes.
+REPORT_FOLDER = "results/mutation_testing"
 #: mutmut's exit codes of a mutant's tests: 0 survived, 33 no tests, None not run yet;
 #: anything else (1 failed, 36 or -24 timeout, -11 crashed) killed it.
 SURVIVED, NO_TESTS = 0, 33
@@ -94,11 +98,15 @@ def table(results: dict[str, dict]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ProgramParser(
+        prog="python benchmarks/mutation_score.py", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument("--mutants", type=Path, default=Path("mutants"), help="mutmut's folder")
     parser.add_argument("--survivors", action="store_true", help="list the survivors")
-    parser.add_argument("--out", type=Path, default=None, help="write DIR/report.md")
+    parser.add_argument("--out", type=output_path, default=None, help="write DIR/report.md")
     args = parser.parse_args(argv)
+    if outputs_refused(parser, args, {"--out": [REPORT_FOLDER]}):
+        return 2
     results = file_results(args.mutants)
     if not results:
         print(f"no mutmut results in {args.mutants}: run `mutmut run` first", file=sys.stderr)

@@ -54,6 +54,12 @@ from typing import Any
 
 import numpy as np
 
+from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import output_path, outputs_refused
+
+#: The report's folder: the one shipped folder this benchmark writes.
+REPORT_FOLDER = "results/peers"
+
 ALGORITHMS = ("sac", "ppo", "pets")
 #: The library each algorithm is by, for the plot's legend and the install hint.
 LIBRARIES = {"sac": "SB3", "ppo": "SB3", "pets": "mbrl-lib"}
@@ -485,9 +491,7 @@ def write_results(rows: list[dict[str, Any]], out: Path, expert_log: Path | None
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python benchmarks/peers.py", description=__doc__.split("\n\n")[0]
-    )
+    parser = ProgramParser(prog="python benchmarks/peers.py", description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--algorithms",
         nargs="+",
@@ -533,11 +537,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--work-dir",
-        type=Path,
+        type=output_path,
         default=Path("runs/peers"),
         help="the runs' checkpoints; the same command continues from them",
     )
-    parser.add_argument("--out", type=Path, default=Path("results/peers"), help="the report")
+    parser.add_argument("--out", type=output_path, default=Path(REPORT_FOLDER), help="the report")
     parser.add_argument(
         "--report-only",
         action="store_true",
@@ -553,7 +557,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if outputs_refused(parser, args, {"--out": [REPORT_FOLDER]}):
+        return 2
     needs = {"stable_baselines3": {"sac", "ppo"}, "mbrl": {"pets"}}
     for module, algorithms in needs.items():
         if algorithms & set(args.algorithms) and importlib.util.find_spec(module) is None:

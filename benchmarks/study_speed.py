@@ -11,7 +11,6 @@ times go to `OUT/speed.json`, and the study's report in `OUT` is written again w
 
 from __future__ import annotations
 
-import argparse
 import csv
 import datetime
 import json
@@ -22,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import output_path, outputs_refused, study_outputs
 from drake_metaloco.studies.evaluate import SPEED_FILE, evaluate
 from drake_metaloco.studies.registry import STUDIES
 from drake_metaloco.studies.runner import SERIES_DIR
@@ -45,12 +46,12 @@ def _episode_time(out: Path) -> float:
         return sum(float(row["wall_time_s"]) for row in csv.DictReader(file))
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
+def main(argv: list[str] | None = None) -> int:
+    parser = ProgramParser(prog="python benchmarks/study_speed.py", description=__doc__)
     parser.add_argument("--study", default="table1", help=", ".join(STUDIES))
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", type=output_path, required=True)
     parser.add_argument("--duration", type=float, help="shorten every episode (seconds)")
     parser.add_argument(
         "--only",
@@ -64,7 +65,9 @@ def main() -> int:
         help="run nothing: rewrite speed.json and the report from the earlier runs",
     )
     parser.add_argument("--remark", help="a line on the conditions, printed in the report")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
+    if outputs_refused(parser, args, {"--out": study_outputs(args.study)}):
+        return 2
     if args.report_only:
         args.only = []
     if args.study not in STUDIES:

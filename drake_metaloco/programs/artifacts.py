@@ -25,6 +25,7 @@ from drake_metaloco.programs.cli import (  # noqa: F401 (the programs' import)
     INTERRUPTED_EXIT_CODE,
     interrupted,
 )
+from drake_metaloco.programs.output_paths import OutputError
 
 
 @contextlib.contextmanager
@@ -42,11 +43,6 @@ def deferred_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
     if received:
         raise KeyboardInterrupt
-
-
-class OutputError(ValueError):
-    """An output a program must not or cannot write: a finished model or study it does
-    not continue, a folder another process writes, a directory or device where a file goes."""
 
 
 #: The files that make a folder a finished artifact: a model, or a study's results.

@@ -55,8 +55,9 @@ class ProgramParser(argparse.ArgumentParser):
     command a user types: `module` (the program's `__name__`) gives
     `python -m drake_metaloco.NAME`."""
 
-    def __init__(self, *args, module: str, **kwargs) -> None:
-        kwargs.setdefault("prog", f"python -m drake_metaloco.{module.rsplit('.', 1)[-1]}")
+    def __init__(self, *args, module: str | None = None, **kwargs) -> None:
+        if module is not None:  # a benchmark script names its `prog` itself
+            kwargs.setdefault("prog", f"python -m drake_metaloco.{module.rsplit('.', 1)[-1]}")
         super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D102 (argparse's)

@@ -61,6 +61,7 @@ from drake_metaloco.programs.meta_conditions import (
     load_expert_datasets,
     resolve_experts,
 )
+from drake_metaloco.programs.output_paths import META_MODELS, check_outputs
 from drake_metaloco.programs.recipes import (
     RECIPE_FILE,
     apply_overrides,
@@ -404,6 +405,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = recipe_parser(__name__, __doc__, "meta-training", "reptile.outer_iterations=20000")
     args = parser.parse_args(argv)
     try:
+        check_outputs(parser, args, {"--out": [f"{META_MODELS}/*"]})  # remade there
         set_torch_threads(args.threads)
         check_out(args.out)
         values = apply_overrides(read_recipe_file(args.recipe), args.set)

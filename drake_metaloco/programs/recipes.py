@@ -26,6 +26,7 @@ from drake_metaloco.learning.settings import (  # noqa: F401 (the programs' one 
     read_text_file,
 )
 from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import output_path
 
 RECIPE_FILE = "recipe.yaml"
 
@@ -44,7 +45,7 @@ def recipe_parser(module: str, doc: str, what: str, example: str) -> argparse.Ar
         metavar="KEY=VALUE",
         help=f"a recipe setting over the file, e.g. {example}",
     )
-    parser.add_argument("--out", type=Path, required=True, help="the output directory")
+    parser.add_argument("--out", type=output_path, required=True, help="the output directory")
     parser.add_argument(
         "--threads",
         type=int,

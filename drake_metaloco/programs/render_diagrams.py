@@ -23,6 +23,7 @@ from drake_metaloco.programs.artifacts import (
     interrupted,
 )
 from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import check_outputs, output_path
 from drake_metaloco.programs.simulate import scenario_controller
 from drake_metaloco.robots import robot_description
 from drake_metaloco.scenario import load_scenario, scenario_names
@@ -45,10 +46,14 @@ def render_scenario_svg(scenario_name: str, controller: str | None = None) -> by
 def main(argv: list[str] | None = None) -> int:
     parser = ProgramParser(module=__name__, description=__doc__)
     parser.add_argument(
-        "--out", type=Path, default=Path("diagrams"), help="where the SVGs go (default diagrams/)"
+        "--out",
+        type=output_path,
+        default=Path("diagrams"),
+        help="where the SVGs go (default diagrams/)",
     )
     args = parser.parse_args(argv)
     try:
+        check_outputs(parser, args)
         check_output_folder(args.out)
         for name in scenario_names():
             path = args.out / f"{name}.svg"

@@ -40,6 +40,7 @@ from drake_metaloco.programs.artifacts import (
     safe_file_name,
 )
 from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import check_output_paths, check_outputs, output_path
 from drake_metaloco.robots import (
     DEFAULT_ROBOT,
     RobotDescriptionError,
@@ -256,9 +257,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--seed", type=int, default=0, help="the episode's seed: random draws, pushes, losses"
     )
-    parser.add_argument("--output", type=Path, help="replay HTML path (default outputs/…)")
+    parser.add_argument("--output", type=output_path, help="replay HTML path (default outputs/…)")
     parser.add_argument("--no-replay", action="store_true", help="do not record a replay")
-    parser.add_argument("--metrics-json", type=Path, help="write the metrics here")
+    parser.add_argument("--metrics-json", type=output_path, help="write the metrics here")
     parser.add_argument(
         "--continue-after-fall",
         action="store_true",
@@ -276,8 +277,12 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     try:
+        check_outputs(
+            parser, args, extra=[(CONDITIONS_CSV, _condition_series_path(args.metrics_json))]
+        )
         if args.list:
             for name, description in scenario_descriptions(args.scenario_file).items():
                 print(f"{name:22s} {description}")
@@ -304,7 +309,9 @@ def main(argv: list[str] | None = None) -> int:
                 robot=scenario.robot,
             )
         # Checked before the work, so a long run never ends in an unwritable path.
-        for flag, path in (("--output", replay), ("--metrics-json", args.metrics_json)):
+        outputs = {"--output": replay, "--metrics-json": args.metrics_json}
+        check_output_paths({**outputs, CONDITIONS_CSV: _condition_series_path(args.metrics_json)})
+        for flag, path in outputs.items():
             if path is not None:
                 check_output_file(Path(path), flag)
         metrics = run(
@@ -334,6 +341,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         return DIVERGED_EXIT_CODE
     return 0
+
+
+#: The CSV written beside --metrics-json, as an output's name in a refusal.
+CONDITIONS_CSV = "--metrics-json's conditions CSV"
 
 
 def _condition_series_path(metrics_json: Path | None) -> Path | None:

@@ -58,6 +58,7 @@ from drake_metaloco.programs.artifacts import (
     output_lock,
     refuse_finished,
 )
+from drake_metaloco.programs.output_paths import EXPERTS, check_outputs
 from drake_metaloco.programs.recipes import (
     RECIPE_FILE,
     RecipeError,
@@ -453,8 +454,10 @@ def recipe_for(recipe: Path | None, overrides: list[str], out: Path) -> tuple[Tr
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     try:
+        check_outputs(parser, args, {"--out": [f"{EXPERTS}/*"]})  # remade or continued there
         set_torch_threads(args.threads)
         check_out(args.out)  # before the recipe is resolved (a stance is optimised)
         config, resume = recipe_for(args.recipe, args.set, args.out)

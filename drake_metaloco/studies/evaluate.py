@@ -39,6 +39,12 @@ from drake_metaloco.programs.artifacts import (
     refuse_finished,
 )
 from drake_metaloco.programs.cli import ProgramParser
+from drake_metaloco.programs.output_paths import (  # noqa: F401 (default_output: its users')
+    check_outputs,
+    default_output,
+    output_path,
+    study_outputs,
+)
 from drake_metaloco.scenario import ScenarioError, check_duration
 from drake_metaloco.studies.registry import STUDIES, get_study, seeds
 from drake_metaloco.studies.runner import (
@@ -231,21 +237,6 @@ def _episodes_line(episodes: int, seed: int, duration_s: float | None) -> str:
 OPTIONS_FILE = "study.json"
 
 
-def default_output(
-    study_name: str, episodes: int, seed: int, duration_s: float | None, default_episodes: int
-) -> Path:
-    """results/STUDY for the study as shipped; with other options a folder of their own
-    (results/STUDY-episodes3-seed5-duration2), so a quick run never rewrites the shipped one."""
-    parts = [study_name]
-    if episodes != default_episodes:
-        parts.append(f"episodes{episodes}")
-    if seed:
-        parts.append(f"seed{seed}")
-    if duration_s:
-        parts.append(f"duration{duration_s:g}")
-    return Path("results") / "-".join(parts)
-
-
 def _check_same_options(out: Path, options: dict[str, Any]) -> None:
     """A folder holds one study run with one set of options: refuse to mix in another."""
     path = out / OPTIONS_FILE
@@ -390,7 +381,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--out",
-        type=Path,
+        type=output_path,
         help="output directory (default results/STUDY, or results/STUDY-OPTIONS for other "
         "--episodes/--seed/--duration)",
     )
@@ -428,6 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.study:
         parser.error("--study is required (or --list)")
     try:
+        check_outputs(parser, args, {"--out": study_outputs(args.study)})
         summary = evaluate(
             args.study,
             episodes=args.episodes,

@@ -78,11 +78,13 @@ def test_no_command_pointed_at_a_shipped_folder_changes_it(monkeypatch, capsys, 
         if not is_study:
             line = refused(evaluate, ["--study", "expert", "--out", folder])
             # A model, or a benchmark's report (results/learning_speed, results/peers).
-            assert f"{folder} holds a finished" in line
+            assert f"--out {folder} lies in" in line and "which the project ships" in line
             continue
         options = json.loads((folder / "study.json").read_text())
         other = "expert" if options["study"] != "expert" else "planners"
-        assert "other options" in refused(evaluate, ["--study", other, "--out", folder])
+        assert f"--out {folder} lies in results/" in refused(
+            evaluate, ["--study", other, "--out", folder]
+        )
         # The same study with its own options continues it: with nothing to run, nothing
         # is written (the shipped summary once went from 60 episodes to 0).
         argv = ["--study", options["study"], "--episodes", str(options["episodes"])]
