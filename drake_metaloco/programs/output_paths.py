@@ -34,10 +34,11 @@ SHIPPED = ("models/learned", "results")
 EXPERTS, META_MODELS = "models/learned/experts", "models/learned/meta"
 
 
-def study_outputs(study: str) -> list[str]:
+def study_outputs(study: str | None) -> list[str]:
     """The shipped folders a study's command may write: its own, results/STUDY, and one of
-    other options, results/STUDY-OPTIONS (the `evaluate` default for those)."""
-    return [f"{SHIPPED[1]}/{study}", f"{SHIPPED[1]}/{study}-*"]
+    other options, results/STUDY-OPTIONS (the `evaluate` default for those); none for no
+    study."""
+    return [f"{SHIPPED[1]}/{study}", f"{SHIPPED[1]}/{study}-*"] if study else []
 
 
 def default_output(

@@ -40,9 +40,9 @@ from drake_metaloco.programs.artifacts import (
 )
 from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.programs.output_paths import (  # noqa: F401 (default_output: its users')
-    check_outputs,
     default_output,
     output_path,
+    outputs_refused,
     study_outputs,
 )
 from drake_metaloco.scenario import ScenarioError, check_duration
@@ -412,6 +412,8 @@ def main(argv: list[str] | None = None) -> int:
         "e.g. after retraining their model",
     )
     args = parser.parse_args(argv)
+    if outputs_refused(parser, args, {"--out": study_outputs(args.study)}):
+        return 2
     if args.list:
         for study in STUDIES.values():
             print(f"{study.name:20s} {study.description} ({study.default_episodes} episodes)")
@@ -419,7 +421,6 @@ def main(argv: list[str] | None = None) -> int:
     if not args.study:
         parser.error("--study is required (or --list)")
     try:
-        check_outputs(parser, args, {"--out": study_outputs(args.study)})
         summary = evaluate(
             args.study,
             episodes=args.episodes,
