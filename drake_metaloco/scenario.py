@@ -18,7 +18,7 @@ from drake_metaloco.blocks.perturbations.amputation import AmputationConfig
 from drake_metaloco.blocks.perturbations.friction import FrictionConfig
 from drake_metaloco.blocks.perturbations.motor_fault import MotorFaultConfig
 from drake_metaloco.blocks.perturbations.push import PushConfig
-from drake_metaloco.blocks.plant import default_plant_config
+from drake_metaloco.blocks.plant import check_plant_config, default_plant_config
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
 from drake_metaloco.robots import DEFAULT_ROBOT, mirrored_name, robot_description, robot_names
 
@@ -237,6 +237,11 @@ def validate_scenario(scenario: Scenario) -> None:
         raise ScenarioError("plant_config.time_step must be positive (the plant is discrete)")
     _check(scenario.plant_config.time_step, "plant_config.time_step", 0.0, MAX_TIME_STEP_S)
     try:
+        check_plant_config(scenario.plant_config)
+    except ValueError as error:
+        raise ScenarioError(str(error)) from None
+    _check_once_each(scenario)
+    try:
         for part in (scenario.friction, *scenario.pushes):
             part.validate()
         for part in (*scenario.motor_faults, *scenario.amputations):
@@ -244,6 +249,21 @@ def validate_scenario(scenario: Scenario) -> None:
         scenario.command.validate()
     except ConfigError as error:
         raise ScenarioError(str(error)) from None
+
+
+def _check_once_each(scenario: Scenario) -> None:
+    """Raises ScenarioError where a leg is amputated twice or a joint blocked twice (each is
+    one block of the diagram, named by its leg or joint)."""
+    for kind, names, what in (
+        ("amputations", [part.leg for part in scenario.amputations], "leg"),
+        ("motor_faults", [part.joint for part in scenario.motor_faults], "joint"),
+    ):
+        twice = sorted({name for name in names if names.count(name) > 1})
+        if twice:
+            raise ScenarioError(
+                f"{kind}: {what} {', '.join(twice)} given more than once; each {what} at most "
+                f"once (its one {'loss' if what == 'leg' else 'blocked interval'})"
+            )
 
 
 def _check(value: float, name: str, low: float, high: float) -> None:

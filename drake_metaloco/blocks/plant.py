@@ -40,6 +40,39 @@ def default_plant_config() -> MultibodyPlantConfig:
     return MultibodyPlantConfig(time_step=0.004, discrete_contact_approximation="sap")
 
 
+#: The values Drake accepts for each text field of a MultibodyPlantConfig.
+PLANT_CONFIG_CHOICES = {
+    "contact_model": ("point", "hydroelastic", "hydroelastic_with_fallback"),
+    "discrete_contact_approximation": ("", "tamsi", "sap", "similar", "lagged"),
+    "contact_surface_representation": ("triangle", "polygon"),
+}
+#: The ranges of its numbers besides time_step (the scenario's own check): low, high and
+#: whether low itself is refused (Drake asks for a strictly positive allowance and tolerance).
+PLANT_CONFIG_RANGES = {
+    "penetration_allowance": (0.0, 1.0, True),
+    "stiction_tolerance": (0.0, 10.0, True),
+    "sap_near_rigid_threshold": (0.0, 1e3, False),
+}
+
+
+def check_plant_config(config: MultibodyPlantConfig) -> None:
+    """Raises ValueError naming the first plant_config value Drake would refuse (later, and
+    as a traceback or an abort) and the valid choices or range."""
+    for name, choices in PLANT_CONFIG_CHOICES.items():
+        if getattr(config, name) not in choices:
+            raise ValueError(
+                f"plant_config.{name} must be one of {', '.join(map(repr, choices))}, got "
+                f"{getattr(config, name)!r}"
+            )
+    for name, (low, high, open_low) in PLANT_CONFIG_RANGES.items():
+        value = getattr(config, name)
+        if not (low < value if open_low else low <= value) or not value <= high:  # NaN too
+            bound = "(" if open_low else "["
+            raise ValueError(
+                f"plant_config.{name} must be in {bound}{low:g}, {high:g}], got {value}"
+            )
+
+
 def AddRobot(
     builder: DiagramBuilder,
     *,

@@ -10,6 +10,7 @@ import io
 import json
 import math
 import os
+import shutil
 import signal
 import stat
 import subprocess
@@ -82,10 +83,16 @@ def output_lock(out: Path) -> Iterator[None]:
     empty (a refused run) is removed again."""
     check_output_folder(out)
     made = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
     path = out / LOCK_FILE
     while True:
-        descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as error:  # read-only, not ours, a full disk
+            raise OutputError(
+                f"cannot write --out {out}: {error.strerror or error}; choose a folder this "
+                "user can write"
+            ) from None
         try:
             fcntl.lockf(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -122,8 +129,12 @@ def _special_file(path: Path) -> bool:
 
 
 def is_regular_or_new(path: Path) -> bool:
-    """Whether a file written at `path` is a file of its own: none there yet, or a regular one."""
-    return not path.exists() or path.is_file()
+    """Whether a file written at `path` is a file of its own: none there yet, or a regular one
+    (a name no file can have, too long, is none: its write is refused by name)."""
+    try:
+        return not path.exists() or path.is_file()
+    except OSError:
+        return True
 
 
 def check_output_file(path: Path, flag: str) -> None:
@@ -188,6 +199,16 @@ def atomic_write_file(path: Path, write: Callable[[Path], Any]) -> None:
             raise
     except OSError as error:
         raise OutputError(f"cannot write {path}: {error.strerror or error}") from None
+    except RuntimeError as error:  # torch's writer: a full disk is "unexpected pos ..."
+        raise OutputError(f"cannot write {path}: {_write_failure(path, error)}") from None
+
+
+def _write_failure(path: Path, error: RuntimeError) -> str:
+    """Why a writer that raises no OSError failed: a full disk by name, else its message."""
+    with contextlib.suppress(OSError):
+        if shutil.disk_usage(path.parent).free < 1 << 20:
+            return "No space left on device"
+    return " ".join(str(error).split())
 
 
 def atomic_torch_save(value: Any, path: Path) -> None:

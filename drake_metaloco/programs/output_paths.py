@@ -14,8 +14,10 @@ imports nothing heavy, so that a benchmark script's `--help` stays fast.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import fnmatch
 import sys
+import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
@@ -94,12 +96,27 @@ def _shown(pattern: str) -> str:
 
 
 def _resolved(flag: str, path: Path | str) -> Path:
+    """`path` resolved; an OutputError for an empty path or one that no file can have (a
+    symlink loop, a name too long, a NUL byte)."""
     if not str(path).strip():
         raise OutputError(f"{flag}: an empty path names no file or folder; give one")
     try:
-        return Path(path).resolve()
-    except (OSError, RuntimeError) as error:  # a symlink loop
-        raise OutputError(f"{flag} {path}: cannot be resolved ({error})") from None
+        resolved = Path(path).resolve()
+        resolved.stat()
+    except (FileNotFoundError, NotADirectoryError):
+        pass  # not made yet, or below a file (refused by the program's own folder check)
+    except (OSError, RuntimeError, ValueError) as error:
+        reason = getattr(error, "strerror", None) or error
+        raise OutputError(f"{flag} {short_path(path)}: {reason}; choose another path") from None
+    return resolved
+
+
+def short_path(path: Path | str, limit: int = 80) -> str:
+    """`path` as a message shows it: a long one cut in the middle, its length said."""
+    text = str(path)
+    if len(text) <= limit:
+        return text
+    return f"{text[: limit // 2]}…{text[-limit // 4 :]} ({len(text)} characters)"
 
 
 def check_output_paths(
@@ -155,15 +172,38 @@ def check_outputs(
     check_output_paths({**paths, **dict(extra)}, allowed)
 
 
+def check_writable_folder(flag: str, folder: Path) -> None:
+    """Raises OutputError unless a file can be written in `folder` (read-only, another
+    user's, a full disk): a folder made for the probe is removed again."""
+    missing = [path for path in (folder, *folder.parents) if not path.exists()]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as error:
+        raise OutputError(
+            f"cannot write {flag} {short_path(folder)}: {error.strerror or error}; choose a "
+            "folder this user can write"
+        ) from None
+    finally:
+        for path in missing:  # the deepest first
+            with contextlib.suppress(OSError):
+                path.rmdir()
+
+
 def outputs_refused(
     parser: argparse.ArgumentParser,
     args: argparse.Namespace,
     allowed: Mapping[str, Sequence[str]] | None = None,
 ) -> bool:
-    """`check_outputs` for a script without a handler of its own: whether it refused, the
-    refusal printed as one line, "error: ...", on stderr (the script then exits 2)."""
+    """`check_outputs` for a script without a handler of its own, its outputs folders that
+    must be writable: whether it refused, the refusal printed as one line, "error: ...", on
+    stderr (the script then exits 2)."""
     try:
         check_outputs(parser, args, allowed)
+        for flag, dest in output_flags(parser):
+            if getattr(args, dest) is not None:
+                check_writable_folder(flag, getattr(args, dest))
     except OutputError as error:
         print(f"error: {error}", file=sys.stderr)
         return True

@@ -19,6 +19,7 @@ from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.programs.artifacts import (
     OutputError,
     atomic_write_file,
+    check_output_file,
     check_output_folder,
     interrupted,
 )
@@ -55,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_outputs(parser, args)
         check_output_folder(args.out)
+        check_output_file(args.out / f"{scenario_names()[0]}.svg", "--out")  # before any work
         for name in scenario_names():
             path = args.out / f"{name}.svg"
             svg = render_scenario_svg(name)

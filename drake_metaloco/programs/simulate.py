@@ -76,6 +76,10 @@ def shared_meshcat() -> Meshcat:
     return _meshcat
 
 
+#: The longest default replay name (a file name has at most 255 bytes on most systems).
+MAX_REPLAY_NAME = 200
+
+
 def default_replay_path(
     scenario_name: str,
     controller: str,
@@ -99,7 +103,11 @@ def default_replay_path(
     if scenario_text or scenario_file:
         digest = hashlib.sha1(f"{scenario_file}|{scenario_text}".encode()).hexdigest()[:8]
         name += f"_{digest}"
-    return Path("outputs") / f"{safe_file_name(name)}.html"
+    name = safe_file_name(name)
+    if len(name) > MAX_REPLAY_NAME:  # a long controller path or options: still one file
+        digest = hashlib.sha1(name.encode()).hexdigest()[:8]
+        name = f"{name[: MAX_REPLAY_NAME - 9]}_{digest}"
+    return Path("outputs") / f"{name}.html"
 
 
 def scenario_controller(scenario: Scenario) -> str:

@@ -9,7 +9,8 @@ the forward model is retrained on all data and a 10 s MPC episode in the scenari
 diagram adds its transitions. After every episode the run is checkpointed (model,
 optimiser, dataset, random state, log); run the same command again and it continues
 where it stopped (`--set episodes=N` extends a finished run; any other change is
-refused). The output directory is an expert: `model.pt` + `expert.json` + the resolved
+refused), also after a checkpoint that could not be written (a full disk: one line, exit
+2). The output directory is an expert: `model.pt` + `expert.json` + the resolved
 `recipe.yaml`, usable as `--controller expert:DIR`.
 """
 
@@ -35,16 +36,15 @@ from drake_metaloco.blocks.controllers.mpc import (
 )
 from drake_metaloco.blocks.controllers.registry import model_robot, read_model_settings
 from drake_metaloco.blocks.controllers.simple import RandomController
-from drake_metaloco.blocks.observation import observation_names, reward_indices
+from drake_metaloco.blocks.observation import observation_names
 from drake_metaloco.diagram import MakeScenarioDiagram
-from drake_metaloco.episode import EpisodeLog, EpisodeRunner, episode_metrics
+from drake_metaloco.episode import EpisodeRunner, episode_metrics
 from drake_metaloco.learning.dataset import TransitionDataset
 from drake_metaloco.learning.models.forward_model import (
     ForwardModel,
     ForwardModelConfig,
     fit_forward_model,
 )
-from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
 from drake_metaloco.programs.artifacts import (
     OutputError,
     atomic_torch_save,
@@ -62,51 +62,28 @@ from drake_metaloco.programs.output_paths import EXPERTS, check_outputs
 from drake_metaloco.programs.recipes import (
     RECIPE_FILE,
     RecipeError,
-    apply_overrides,
-    read_recipe_file,
     recipe_parser,
     recipe_text,
 )
-from drake_metaloco.programs.train_recipe import (
+from drake_metaloco.programs.train_recipe import (  # noqa: F401 (recipe_for: its users')
+    CHECKPOINT_FILE,
+    CONFIG_FILE,
+    CheckpointWriteError,
     TrainingConfig,
     TrainingError,
+    recipe_for,
 )
-from drake_metaloco.robots import RobotDescription, robot_description
+from drake_metaloco.programs.training_log import (  # noqa: F401 (LOG_FILE: its users')
+    CURVE_FILE,
+    LOG_COLUMNS,
+    LOG_FILE,
+    episode_reward,
+    plot_learning_curve,
+)
+from drake_metaloco.robots import robot_description
 from drake_metaloco.scenario import ScenarioError, load_scenario
 
-CHECKPOINT_FILE = "checkpoint.pt"
-CONFIG_FILE = RECIPE_FILE
-LOG_FILE = "training_log.csv"
 DATASET_FILE = "dataset.npz"
-CURVE_FILE = "learning_curve.png"
-LOG_COLUMNS = (
-    "episode",
-    "controller",
-    "seed",
-    "duration_s",
-    "distance_m",
-    "fell",
-    "fell_at_s",
-    "reward",
-    "train_loss",
-    "heldout_loss",
-    "transitions",
-    "mpc_step_ms_median",
-    "train_time_s",
-    "episode_wall_time_s",
-    "total_wall_time_s",
-)
-
-
-def episode_reward(
-    log: EpisodeLog, reward_config: MpcConfig, robot: RobotDescription | None = None
-) -> float:
-    """The MPC's own reward summed over the episode's visited states (of `robot`,
-    default SpotMicro)."""
-    reward = make_reward(reward_config, reward_indices(robot))
-    states = torch.as_tensor(log.observations[1:], dtype=torch.float32)
-    commands = torch.as_tensor(log.commands, dtype=torch.float32)
-    return float(reward(states, commands).sum()) if len(states) else 0.0
 
 
 class Trainer:
@@ -331,33 +308,7 @@ class Trainer:
         atomic_write_text(self.out / EXPERT_CONFIG_FILE, json.dumps(expert, indent=2) + "\n")
 
     def plot_learning_curve(self) -> None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        episodes = [row["episode"] for row in self.rows]
-        figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-        colors = [
-            "tab:gray"
-            if row["controller"] == "random"
-            else ("tab:red" if row["fell"] else "tab:blue")
-            for row in self.rows
-        ]
-        top.scatter(episodes, [row["distance_m"] for row in self.rows], c=colors, s=12)
-        top.set_ylabel("distance in 10 s (m)")
-        top.set_title(f"{self.config.condition}: grey random, blue MPC, red fell")
-        top.grid(alpha=0.3)
-        bottom.plot(episodes, [row["train_loss"] for row in self.rows], label="train")
-        bottom.plot(episodes, [row["heldout_loss"] for row in self.rows], label="held-out")
-        bottom.set_yscale("log")
-        bottom.set_ylabel("model MSE (normalised Δs)")
-        bottom.set_xlabel("episode")
-        bottom.legend()
-        bottom.grid(alpha=0.3)
-        figure.tight_layout()
-        figure.savefig(self.out / CURVE_FILE, dpi=110)
-        plt.close(figure)
+        plot_learning_curve(self.rows, self.config.condition, self.out / CURVE_FILE)
 
 
 def _load_dataset(path: Path, what: str) -> TransitionDataset:
@@ -408,6 +359,17 @@ def _train(config: TrainingConfig, out: Path, *, resume: bool, progress: bool) -
     if resume:
         trainer.load_checkpoint()  # refuses another recipe before anything is written
     atomic_write_text(config_path, recipe_text(config.to_dict()))
+    try:
+        return _run_episodes(trainer, resume=resume, progress=progress)
+    except OutputError as error:  # a full disk: each checkpoint is whole, or the last one
+        raise CheckpointWriteError(
+            f"{error}; the run in {out} continues from its last checkpoint with the same "
+            "command once that can be written (e.g. the disk has room)"
+        ) from None
+
+
+def _run_episodes(trainer: Trainer, *, resume: bool, progress: bool) -> Trainer:
+    config = trainer.config
     bar = tqdm(
         total=trainer.total_episodes,
         initial=trainer.next_episode,
@@ -442,15 +404,6 @@ def _train(config: TrainingConfig, out: Path, *, resume: bool, progress: bool) -
 
 def _parser() -> argparse.ArgumentParser:
     return recipe_parser(__name__, __doc__, "training", "episodes=100 or mpc.planner=icem")
-
-
-def recipe_for(recipe: Path | None, overrides: list[str], out: Path) -> tuple[TrainingConfig, bool]:
-    """The resolved recipe of a run in `out`, and whether it continues one there: with no
-    recipe file, a run already in `out` continues under its own recipe."""
-    resume = (out / CHECKPOINT_FILE).is_file()
-    source = out / CONFIG_FILE if resume and recipe is None else recipe
-    values = apply_overrides(read_recipe_file(source), overrides)
-    return TrainingConfig.from_dict(values).resolved(), resume
 
 
 def main(argv: list[str] | None = None) -> int:

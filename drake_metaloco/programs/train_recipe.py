@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, Literal, get_args
 
 from drake_metaloco import robot
@@ -11,9 +12,27 @@ from drake_metaloco.blocks.observation import REWARD_INDICES
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
 from drake_metaloco.learning.planning.options import DEFAULT_PLANNER
 from drake_metaloco.learning.planning.reward import WalkingReward
-from drake_metaloco.programs.recipes import RecipeError, build, check_fields, check_range
+from drake_metaloco.programs.output_paths import OutputError
+from drake_metaloco.programs.recipes import (
+    RECIPE_FILE,
+    RecipeError,
+    apply_overrides,
+    build,
+    check_fields,
+    check_range,
+    read_recipe_file,
+)
 from drake_metaloco.robots import robot_description
 from drake_metaloco.scenario import MAX_SEED, ScenarioError, check_duration, load_scenario
+
+CHECKPOINT_FILE = "checkpoint.pt"
+CONFIG_FILE = RECIPE_FILE
+
+
+class CheckpointWriteError(OutputError):
+    """A checkpoint (or a file derived from it) that could not be written mid-run, e.g. on
+    a full disk: the run stops with exit 2, and the same command continues it from its
+    last checkpoint once the disk has room."""
 
 
 class TrainingError(ValueError):
@@ -171,3 +190,17 @@ def _three_leg_stance(scenario) -> list[float]:
         raise TrainingError("three_leg_stance needs a condition with one leg amputated")
     robot = robot_description(scenario.robot)
     return [float(v) for v in optimize_three_leg_stance(legs[0], robot=robot).joint_positions]
+
+
+def recipe_for(recipe: Path | None, overrides: list[str], out: Path) -> tuple[TrainingConfig, bool]:
+    """The resolved recipe of a run in `out`, and whether it continues one there: with no
+    recipe file, a run already in `out` continues under its own recipe."""
+    resume = (out / CHECKPOINT_FILE).is_file()
+    if resume and recipe is None and not (out / CONFIG_FILE).is_file():
+        raise TrainingError(
+            f"{out} holds a {CHECKPOINT_FILE} but not its recipe ({CONFIG_FILE}): continue it "
+            "with the recipe it was made with (--recipe FILE), or train into a new --out"
+        )
+    source = out / CONFIG_FILE if resume and recipe is None else recipe
+    values = apply_overrides(read_recipe_file(source), overrides)
+    return TrainingConfig.from_dict(values).resolved(), resume

@@ -213,7 +213,7 @@ def test_the_command_that_makes_an_artifact_may_write_it_and_nothing_around_it(t
             check_output_paths({"--out": path}, studies)
     check_output_paths({"--out": tmp_path / "runs", "--output": ROOT / "outputs" / "x.html"})
     (tmp_path / "loop").symlink_to(tmp_path / "loop")
-    with pytest.raises(OutputError, match="cannot be resolved"):
+    with pytest.raises(OutputError, match="Symlink loop from .*; choose another path"):
         check_output_paths({"--out": tmp_path / "loop" / "x"})
 
 

@@ -19,14 +19,22 @@ def learned_root(kind: str) -> Path:
 def resolve_learned(spec: str, kind: str, marker_file: str) -> Path:
     """The directory `spec` names: a path holding `marker_file`, or a shipped name."""
     candidate = Path(spec)
-    if candidate.is_file():
+    if _is_file(candidate):
         candidate = candidate.parent
-    if (candidate / marker_file).is_file():
+    if _is_file(candidate / marker_file):
         return candidate
     shipped = learned_root(kind) / spec
-    if (shipped / marker_file).is_file():
+    if _is_file(shipped / marker_file):
         return shipped
     raise FileNotFoundError(spec)
+
+
+def _is_file(path: Path) -> bool:
+    """Whether `path` is a file; False for a name no file can have (too long, a NUL)."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
 
 
 def shipped_learned(kind: str, marker_file: str) -> list[str]:
