@@ -25,6 +25,7 @@ import torch
 from drake_metaloco.programs.artifacts import atomic_write_text
 from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.programs.output_paths import output_path, outputs_refused
+from drake_metaloco.scenario import scenario_names
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from peers import cpu_name  # noqa: E402  (benchmarks/ is not a package)
@@ -65,6 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=output_path, default=Path(REPORT_FOLDER), help="report")
     args = parser.parse_args(argv)
     if outputs_refused(parser, args, {"--out": [REPORT_FOLDER]}):
+        return 2
+    if args.scenario not in scenario_names():
+        print(
+            f"error: unknown scenario {args.scenario!r}; valid: {', '.join(scenario_names())}",
+            file=sys.stderr,
+        )
         return 2
     if args.steps < 1 or args.repeats < 1:
         print("--steps and --repeats must be at least 1", file=sys.stderr)

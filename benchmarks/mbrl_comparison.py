@@ -16,7 +16,6 @@ joint jerk RMS is reported beside the distance. Seeds are the episodes' (`--seed
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import statistics
 
@@ -28,6 +27,7 @@ from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner, episode_metrics
 from drake_metaloco.learning.planning.mpc_config import MpcConfig
 from drake_metaloco.learning.planning.planners import rollout_returns
+from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.scenario import load_scenario
 
 
@@ -131,7 +131,7 @@ def episode(controller: MpcController, seed: int, duration_s: float) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = ProgramParser(prog="python benchmarks/mbrl_comparison.py", description=__doc__)
     parser.add_argument("--expert", default="default")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--seeds", type=int, default=3)
@@ -149,7 +149,10 @@ def main() -> None:
             f"mbrl-lib is not installed ({error}): pip install -e '.[bench]' && "
             "pip install --no-deps mbrl==0.2.0"
         ) from None
-    model, shipped = load_expert(resolve_expert(args.expert))
+    try:
+        model, shipped = load_expert(resolve_expert(args.expert))
+    except FileNotFoundError:
+        parser.error(f"--expert: no expert {args.expert!r} (a shipped name or a folder)")
     options = {"population": args.population, "iterations": args.iterations}
     options["horizon"] = args.horizon
     print(

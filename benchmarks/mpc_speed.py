@@ -17,7 +17,6 @@ controller's adapter + MPC, and the expert's training wall time.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import csv
 import dataclasses
@@ -32,6 +31,7 @@ from drake_metaloco.blocks.controllers.mpc import MpcController, load_expert, re
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
 from drake_metaloco.learning.planning.mpc_config import MpcConfig
+from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.scenario import load_scenario
 
 
@@ -144,7 +144,7 @@ def meta_row(meta: str, steps: int, busy: bool) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = ProgramParser(prog="python benchmarks/mpc_speed.py", description=__doc__)
     parser.add_argument("--expert", default="default")
     parser.add_argument("--rows", type=int, default=2000, help="model rows per step")
     parser.add_argument("--horizon", type=int, default=10)
@@ -152,7 +152,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=60, help="50 Hz steps per measurement")
     parser.add_argument("--meta", default="four_conditions", help="meta-trained model")
     args = parser.parse_args()
-    directory = resolve_expert(args.expert)
+    try:
+        directory = resolve_expert(args.expert)
+    except FileNotFoundError:
+        parser.error(f"--expert: no expert {args.expert!r} (a shipped name or a folder)")
     model, shipped = load_expert(directory)
     print(
         f"expert {directory.name}, torch {torch.__version__}, median step of {args.steps} "

@@ -574,6 +574,14 @@ def main(argv: list[str] | None = None) -> int:
     if min(args.transitions) < 1 or args.eval_episodes < 1 or args.workers < 1:
         print("--transitions, --eval-episodes and --workers must be positive", file=sys.stderr)
         return 2
+    from drake_metaloco.scenario import scenario_names
+
+    if args.scenario not in scenario_names():
+        print(
+            f"error: unknown scenario {args.scenario!r}; valid: {', '.join(scenario_names())}",
+            file=sys.stderr,
+        )
+        return 2
     if args.executor not in EXECUTORS:
         print(
             f"--executor: unknown {args.executor!r}; valid: {', '.join(EXECUTORS)}", file=sys.stderr

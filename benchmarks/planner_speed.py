@@ -13,7 +13,6 @@ helps on a shared one.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 from collections.abc import Callable
@@ -27,6 +26,7 @@ from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardMo
 from drake_metaloco.learning.planning import make_planner
 from drake_metaloco.learning.planning.reward import WalkingReward
 from drake_metaloco.learning.planning.sampling import ConstrainedActionSampler
+from drake_metaloco.programs.cli import ProgramParser
 
 ACTION_DIM = 12
 #: The authors' per-leg action box (shoulder, leg, foot), four legs.
@@ -101,7 +101,9 @@ def measure(threads: int, repeats: int) -> list[dict[str, float | str | int]]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = ProgramParser(
+        prog="python benchmarks/planner_speed.py", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--repeats", type=int, default=40)
     arguments = parser.parse_args()

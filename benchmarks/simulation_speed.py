@@ -8,7 +8,6 @@ median over episodes (the first, which includes start-up, is reported apart).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import tempfile
 from pathlib import Path
@@ -18,16 +17,19 @@ import torch
 from drake_metaloco.blocks.controllers import make_controller
 from drake_metaloco.diagram import MakeScenarioDiagram
 from drake_metaloco.episode import EpisodeRunner
+from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.programs.simulate import run
 from drake_metaloco.scenario import load_scenario
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = ProgramParser(prog="python benchmarks/simulation_speed.py", description=__doc__)
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--time-step", type=float, default=None, help="plant step (s)")
     parser.add_argument("--duration", type=float, default=10.0)
     args = parser.parse_args()
+    if args.episodes < 1 or not args.duration > 0:
+        parser.error("--episodes must be at least 1 and --duration positive")
     torch.set_num_threads(1)
     text = f"plant_config: {{time_step: {args.time_step}}}" if args.time_step else None
     scenario = load_scenario("default", text=text)
