@@ -176,6 +176,12 @@ def check_writable_folder(flag: str, folder: Path) -> None:
     """Raises OutputError unless a file can be written in `folder` (read-only, another
     user's, a full disk): a folder made for the probe is removed again."""
     missing = [path for path in (folder, *folder.parents) if not path.exists()]
+    for path in (folder, *folder.parents):
+        if path.exists() and not path.is_dir():  # the wording of artifacts' folder check
+            where = flag if path == folder else f"{flag} {folder}: its folder"
+            raise OutputError(f"{where} {path} is a file, not a folder")
+        if path.exists():
+            break
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=folder):
