@@ -556,10 +556,24 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def _arguments(argv: list[str] | None) -> argparse.Namespace | None:
+    """The command line; None where an output or the scenario is refused (one line said)."""
     parser = _parser()
     args = parser.parse_args(argv)
     if outputs_refused(parser, args, {"--out": [REPORT_FOLDER]}):
+        return None
+    from drake_metaloco.scenario import scenario_names
+
+    if args.scenario not in scenario_names():
+        valid = ", ".join(scenario_names())
+        print(f"error: unknown scenario {args.scenario!r}; valid: {valid}", file=sys.stderr)
+        return None
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _arguments(argv)
+    if args is None:
         return 2
     needs = {"stable_baselines3": {"sac", "ppo"}, "mbrl": {"pets"}}
     for module, algorithms in needs.items():
@@ -573,14 +587,6 @@ def main(argv: list[str] | None = None) -> int:
 
     if min(args.transitions) < 1 or args.eval_episodes < 1 or args.workers < 1:
         print("--transitions, --eval-episodes and --workers must be positive", file=sys.stderr)
-        return 2
-    from drake_metaloco.scenario import scenario_names
-
-    if args.scenario not in scenario_names():
-        print(
-            f"error: unknown scenario {args.scenario!r}; valid: {', '.join(scenario_names())}",
-            file=sys.stderr,
-        )
         return 2
     if args.executor not in EXECUTORS:
         print(

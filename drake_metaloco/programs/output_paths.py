@@ -201,14 +201,16 @@ def outputs_refused(
     parser: argparse.ArgumentParser,
     args: argparse.Namespace,
     allowed: Mapping[str, Sequence[str]] | None = None,
+    *,
+    writable: bool = True,
 ) -> bool:
     """`check_outputs` for a script without a handler of its own, its outputs folders that
-    must be writable: whether it refused, the refusal printed as one line, "error: ...", on
-    stderr (the script then exits 2)."""
+    must be writable (unless `writable` is False: the program checks them itself): whether
+    it refused, the refusal printed as one line, "error: ...", on stderr (exit 2 then)."""
     try:
         check_outputs(parser, args, allowed)
         for flag, dest in output_flags(parser):
-            if getattr(args, dest) is not None:
+            if writable and getattr(args, dest) is not None:
                 check_writable_folder(flag, getattr(args, dest))
     except OutputError as error:
         print(f"error: {error}", file=sys.stderr)

@@ -412,7 +412,8 @@ def main(argv: list[str] | None = None) -> int:
         "e.g. after retraining their model",
     )
     args = parser.parse_args(argv)
-    if outputs_refused(parser, args, {"--out": study_outputs(args.study)}):
+    # Its folder's lock checks it can be written, after the threads are set.
+    if outputs_refused(parser, args, {"--out": study_outputs(args.study)}, writable=False):
         return 2
     if args.list:
         for study in STUDIES.values():
