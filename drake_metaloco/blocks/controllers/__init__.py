@@ -214,7 +214,15 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
     detector_keys = tuple(field.name for field in dataclasses.fields(LegLossDetectorConfig))
     chosen, rest = split_options(
         query,
-        ("four_legged", "hold_first_step", "fault_aware", "fault_stance", "meta", *detector_keys),
+        (
+            "four_legged",
+            "hold_first_step",
+            "fault_aware",
+            "fault_stance",
+            "meta",
+            "nominal_in",
+            *detector_keys,
+        ),
     )
     mpc_overrides, rest = split_options("&".join(rest), MPC_OPTION_NAMES)
     planner_overrides, rest = split_options("&".join(rest), PLANNER_OPTION_NAMES)
@@ -227,7 +235,9 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
             f"{', '.join(MPC_OPTION_NAMES)} (the four-legged box centre's, the recovery's)"
         )
     four_legged = str(chosen.pop("four_legged", ANY_LEG_FOUR_LEGGED))
+    centers = None
     meta = chosen.pop("meta", None)
+    nominal_in = str(chosen.pop("nominal_in", ""))
     try:
         hold_first_step = typed_option(
             "option", "hold_first_step", chosen.pop("hold_first_step", True), True
@@ -267,10 +277,14 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
             stance = {k: v for k, v in mpc_overrides.items() if k in STANCE_OPTION_NAMES}
             walking = _with_stance_overrides(walker.mpc.config, stance, robot)
             four_legged_meta = (walker.adapter.meta_model, walking, walker.adapter.config)
+            centers = _meta_condition_centers(
+                walker.adapter.condition_names, nominal_in, walker.mpc.config, walking, robot
+            )
         return LegLossController(
             experts,
             four_legged=four_legged,
             four_legged_meta=four_legged_meta,
+            condition_centers=centers,
             hold_first_step=hold_first_step,
             fault_aware=fault_aware,
             fault_stance=fault_stance,
@@ -280,6 +294,31 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
         )
     except (ValueError, TypeError, FileNotFoundError) as error:  # RecipeError too
         raise ControllerError(f"cannot build {ANY_LEG}: {error}") from None
+
+
+def _meta_condition_centers(
+    names: tuple[str, ...],
+    nominal_in: str,
+    nominal: MpcConfig,
+    walking: MpcConfig,
+    robot: RobotDescription,
+) -> list[tuple[float, ...] | None] | None:
+    """The four-legged box centre per condition of a meta-model: the stance options'
+    (`walking`) except in the conditions `nominal_in` names ('+'-separated), which keep
+    the meta-model's own (`nominal`); None where no condition is named."""
+    chosen = [name for name in nominal_in.split("+") if name]
+    unknown = sorted(set(chosen) - set(names))
+    if unknown:
+        raise ControllerError(
+            f"nominal_in names {', '.join(unknown)}; the meta-model's conditions "
+            f"are {', '.join(names)}"
+        )
+    if not chosen:
+        return None
+    own = nominal.nominal_joint_positions or tuple(
+        float(v) for v in robot.nominal_joint_positions()
+    )
+    return [own if name in chosen else walking.nominal_joint_positions for name in names]
 
 
 def _make_meta(spec: str, *, device: str, robot: RobotDescription) -> System:

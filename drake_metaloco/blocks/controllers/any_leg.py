@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -121,6 +121,7 @@ class LegLossMpc(JointTargetController):
         fault_aware: bool = False,
         fault_stance: bool = False,
         adaptive_four_legged: tuple[ForwardModel, MpcConfig] | None = None,
+        condition_centers: Sequence[tuple[float, ...] | None] | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
     ) -> None:
@@ -165,6 +166,17 @@ class LegLossMpc(JointTargetController):
                 "adapted_model", AbstractValue.Make(object())
             )
         self._four_legged = _Member(four_legged, planner(model, config), False, model, config)
+        # With a meta-model: the box centre of each condition its adapter may find.
+        self._by_condition = []
+        for center in condition_centers or ():
+            chosen = (
+                config
+                if center is None
+                else dataclasses.replace(config, nominal_joint_positions=tuple(center))
+            )
+            self._by_condition.append(
+                _Member(four_legged, planner(model, chosen), False, model, chosen)
+            )
         self._members = []
         for leg in robot.leg_names:
             source = leg if leg in experts else mirrored_name(leg)
@@ -197,6 +209,11 @@ class LegLossMpc(JointTargetController):
             return history[-1] + self._first_step_nudge
         start = time.perf_counter()
         member = self.member_for(self._lost_legs_port.Eval(context))
+        adapted = None
+        if self._adapted_model_port is not None and member is self._four_legged:
+            adapted = self._adapted_model_port.Eval(context)
+            if self._by_condition:
+                member = self._by_condition[adapted.condition_index]
         observation = np.asarray(self._observation_port.Eval(context))
         if member.mirrored:
             observation = self._observation_mirror(observation)
@@ -206,8 +223,7 @@ class LegLossMpc(JointTargetController):
             warm_start = self._action_mirror(warm_start)
         planner = self._planner_for(context, member, observation)
         latent = None
-        if self._adapted_model_port is not None and member is self._four_legged:
-            adapted = self._adapted_model_port.Eval(context)
+        if adapted is not None:
             load_parameters_into(member.model, adapted.parameters, adapted.delta_normalization)
             latent = adapted.latent.to(self._device)
         planner.generator.manual_seed(self.seed(context) * 1_000_003 + self.step_index(context))
@@ -333,6 +349,7 @@ class LegLossController(Diagram):
         fault_aware: bool = False,
         fault_stance: bool = False,
         four_legged_meta: tuple[MetaModel, MpcConfig, AdaptationConfig] | None = None,
+        condition_centers: Sequence[tuple[float, ...] | None] | None = None,
         device: str | torch.device = "cpu",
         robot: RobotDescription | None = None,
     ) -> None:
@@ -355,6 +372,7 @@ class LegLossController(Diagram):
                 adaptive_four_legged=None
                 if four_legged_meta is None
                 else (four_legged_meta[0].model, four_legged_meta[1]),
+                condition_centers=condition_centers,
                 device=device,
                 robot=robot,
             ),
