@@ -24,6 +24,10 @@ import torch
 from drake_metaloco.programs.cli import (  # noqa: F401 (the programs' import)
     INTERRUPTED_EXIT_CODE,
     interrupted,
+    note_written,
+    written_line,
+    written_mark,
+    written_since,
 )
 
 
@@ -165,6 +169,7 @@ def atomic_write_text(path: Path, text: str) -> None:
                 file.write(text)
         except OSError as error:
             raise OutputError(f"cannot write {path}: {error.strerror or error}") from None
+        note_written(path)
         return
     atomic_write_file(path, lambda temporary: temporary.write_text(text))
 
@@ -186,7 +191,9 @@ def atomic_write_file(path: Path, write: Callable[[Path], Any]) -> None:
         try:
             write(temporary)
             os.chmod(temporary, 0o644)  # mkstemp makes it private
-            os.replace(temporary, path)
+            with deferred_interrupts():  # what an interrupt's line says was written, was
+                os.replace(temporary, path)
+                note_written(path)
         except BaseException:
             temporary.unlink(missing_ok=True)
             raise

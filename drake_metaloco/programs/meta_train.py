@@ -17,7 +17,6 @@ robots are refused), and its controller loads for that robot only.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import sys
@@ -43,15 +42,19 @@ from drake_metaloco.learning.models.forward_model import ForwardModel, ForwardMo
 from drake_metaloco.learning.models.meta_model import MetaModel
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_mpc_planner
 from drake_metaloco.programs.artifacts import (
+    FINISHED_MODEL_FILES,
     atomic_write_csv,
     atomic_write_file,
     atomic_write_text,
     check_output_folder,
+    deferred_interrupts,
     git_commit,
     interrupted,
     output_lock,
     portable_path,
     refuse_finished,
+    written_mark,
+    written_since,
 )
 from drake_metaloco.programs.meta_conditions import (
     Condition,
@@ -60,6 +63,12 @@ from drake_metaloco.programs.meta_conditions import (
     experts_robot,
     load_expert_datasets,
     resolve_experts,
+)
+from drake_metaloco.programs.meta_outputs import (  # noqa: F401 (this module's before)
+    META_CURVE_FILE,
+    META_LOG_FILE,
+    complete_missing_curve,
+    plot_meta_learning_curve,
 )
 from drake_metaloco.programs.recipes import (
     RECIPE_FILE,
@@ -116,10 +125,6 @@ class MetaTrainingRecipe:
         return dataclasses.asdict(self)
 
 
-META_LOG_FILE = "meta_training_log.csv"
-META_CURVE_FILE = "meta_learning_curve.png"
-
-
 def run_meta_training(
     experts: list[str],
     out: Path,
@@ -156,16 +161,37 @@ def run_meta_training(
         adaptation=adaptation,
         planner_options=dict(planner_options or {}),
     )
-    provenance = {
-        **_provenance(recipe, out, commit, wall_time, directories, conditions),
-        "evaluation": {
+    with deferred_interrupts():  # the model's files, all of them, before a Ctrl-C ends it
+        provenance = _provenance(recipe, out, commit, wall_time, directories, conditions)
+        provenance["evaluation"] = {
             key: value
             for key, value in meta_model.metadata.get("meta_training", {}).items()
             if key not in ("config", "loss_history")
-        },
-    }
-    meta_model.metadata["provenance"] = provenance
-    atomic_write_file(out / META_MODEL_FILE, meta_model.save)
+        }
+        meta_model.metadata["provenance"] = provenance
+        atomic_write_file(out / META_MODEL_FILE, meta_model.save)
+        # The log before meta.json, the curve after it: a folder with meta.json has its
+        # log, and a rerun plots a curve a kill left out (complete_missing_curve).
+        if log_rows:
+            # A column per condition: a row lacks the conditions no inner loop drew since
+            # the last one (an empty cell).
+            columns = ["iteration", "meta_step", *(condition.name for condition in conditions)]
+            atomic_write_csv(out / META_LOG_FILE, log_rows, columns)
+        _write_meta_settings(out, robot, mpc_config, conditions, adaptation, provenance)
+        if log_rows:
+            plot_meta_learning_curve(out / META_LOG_FILE, out / META_CURVE_FILE)
+    return provenance
+
+
+def _write_meta_settings(
+    out: Path,
+    robot: RobotDescription,
+    mpc_config: MpcConfig,
+    conditions: list[Condition],
+    adaptation: AdaptationConfig,
+    provenance: dict[str, Any],
+) -> None:
+    """meta.json: the meta controller's robot, planner and adapter settings, and provenance."""
     settings = {
         "robot": robot.name,
         "mpc": mpc_config.to_dict(),
@@ -178,13 +204,6 @@ def run_meta_training(
         "provenance": provenance,
     }
     atomic_write_text(out / META_CONFIG_FILE, json.dumps(settings, indent=2, default=str) + "\n")
-    if log_rows:
-        # A column per condition: a row lacks the conditions no inner loop drew since the
-        # last one (an empty cell).
-        columns = ["iteration", "meta_step", *(condition.name for condition in conditions)]
-        atomic_write_csv(out / META_LOG_FILE, log_rows, columns)
-        plot_meta_learning_curve(out / META_LOG_FILE, out / META_CURVE_FILE)
-    return provenance
 
 
 def _meta_train_with_progress(
@@ -208,41 +227,17 @@ def _meta_train_with_progress(
         bar.set_postfix({name: f"{value:.3g}" for name, value in losses.items()})
         bar.refresh()
 
-    meta_model = meta_train(
-        [condition.dataset for condition in conditions],
-        config,
-        condition_names=[condition.name for condition in conditions],
-        progress=report,
-    )
-    bar.n = config.outer_iterations
-    bar.close()
+    try:
+        meta_model = meta_train(
+            [condition.dataset for condition in conditions],
+            config,
+            condition_names=[condition.name for condition in conditions],
+            progress=report,
+        )
+        bar.n = config.outer_iterations
+    finally:
+        bar.close()  # before an interruption's line, not on its line
     return meta_model, log_rows
-
-
-def plot_meta_learning_curve(log_path: Path, path: Path) -> None:
-    """Each condition's mean inner-loop loss over the outer iterations, from the log."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    with log_path.open() as file:
-        rows = list(csv.DictReader(file))
-    names = [name for name in rows[0] if name not in ("iteration", "meta_step")]
-    figure, axes = plt.subplots(figsize=(7, 4))
-    for name in names:
-        logged = [row for row in rows if row[name]]  # empty: not drawn since the last row
-        iterations = [int(row["iteration"]) for row in logged]
-        axes.plot(iterations, [float(row[name]) for row in logged], label=name, linewidth=1)
-    axes.set_yscale("log")
-    axes.set_xlabel("outer iteration")
-    axes.set_ylabel("inner-loop loss (normalised Δs MSE)")
-    axes.set_title(f"Reptile: {path.parent.name}")
-    axes.grid(alpha=0.3)
-    axes.legend(fontsize=8)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
 
 
 def run_pooled_training(
@@ -290,15 +285,16 @@ def run_pooled_training(
         planner_options=dict(planner_options or {}),
     )
     wall_time = time.perf_counter() - start
-    provenance = {
-        **_provenance(recipe, out, commit, wall_time, directories, conditions),
-        "train_loss": losses["train_loss"],
-        "heldout_loss": losses["heldout_loss"],
-    }
-    metadata = {"pooled_from": list(experts)}
-    atomic_write_file(out / EXPERT_MODEL_FILE, lambda path: model.save(path, metadata=metadata))
-    expert = {"robot": robot.name, "mpc": mpc_config.to_dict(), "training": provenance}
-    atomic_write_text(out / EXPERT_CONFIG_FILE, json.dumps(expert, indent=2) + "\n")
+    with deferred_interrupts():  # the model's files, all of them, before a Ctrl-C ends it
+        provenance = {
+            **_provenance(recipe, out, commit, wall_time, directories, conditions),
+            "train_loss": losses["train_loss"],
+            "heldout_loss": losses["heldout_loss"],
+        }
+        metadata = {"pooled_from": list(experts)}
+        atomic_write_file(out / EXPERT_MODEL_FILE, lambda path: model.save(path, metadata=metadata))
+        expert = {"robot": robot.name, "mpc": mpc_config.to_dict(), "training": provenance}
+        atomic_write_text(out / EXPERT_CONFIG_FILE, json.dumps(expert, indent=2) + "\n")
     return provenance
 
 
@@ -403,19 +399,40 @@ def _run_recipe(recipe: MetaTrainingRecipe, out: Path) -> tuple[dict[str, Any], 
 def main(argv: list[str] | None = None) -> int:
     parser = recipe_parser(__name__, __doc__, "meta-training", "reptile.outer_iterations=20000")
     args = parser.parse_args(argv)
+    mark = written_mark()
     try:
         set_torch_threads(args.threads)
-        check_out(args.out)
+        check_output_folder(args.out)
         values = apply_overrides(read_recipe_file(args.recipe), args.set)
         recipe = MetaTrainingRecipe.from_dict(values)
+        completed = complete_missing_curve(
+            args.out, recipe_text(_as_written(recipe).to_dict()), META_CONFIG_FILE
+        )
+        if completed is not None:
+            print(completed)
+            return 0
         provenance, done = run_recipe(recipe, args.out)
     except (MetaTrainingError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return interrupted(f"no model written in {args.out} (it is written at the end)")
+        return interrupted(_interrupted_line(args.out, written_since(mark)))
     print(f"{', '.join(recipe.experts)}: {provenance['wall_time_s']:.0f} s; wrote the {done}")
     return 0
+
+
+def _as_written(recipe: MetaTrainingRecipe) -> MetaTrainingRecipe:
+    """`recipe` as a meta-training run records it (recipe.yaml): its pooled_epochs unused."""
+    if recipe.pooled:
+        return recipe
+    return dataclasses.replace(recipe, pooled_epochs=MetaTrainingRecipe.pooled_epochs)
+
+
+def _interrupted_line(out: Path, written: list[str]) -> str:
+    """What an interrupted run leaves in `out`, from the files it wrote."""
+    if any(Path(name).name in FINISHED_MODEL_FILES for name in written):
+        return f"the model was written whole in {out} before the interrupt took effect"
+    return f"no model written in {out} (it is written at the end)"
 
 
 if __name__ == "__main__":

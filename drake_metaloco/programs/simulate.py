@@ -38,6 +38,8 @@ from drake_metaloco.programs.artifacts import (
     is_regular_or_new,
     json_text,
     safe_file_name,
+    written_line,
+    written_mark,
 )
 from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.robots import (
@@ -277,6 +279,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    mark = written_mark()
     try:
         if args.list:
             for name, description in scenario_descriptions(args.scenario_file).items():
@@ -325,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return interrupted("no replay or metrics written")
+        return interrupted(written_line(mark, "no replay or metrics written"))
     if metrics["diverged"]:
         print(
             f"error: the simulation diverged at {metrics['diverged_at_s']:.2f} s; the metrics "

@@ -49,7 +49,7 @@ from drake_metaloco.studies.runner import (
     run_tasks,
     series_file_name,
 )
-from drake_metaloco.studies.table import EpisodeTable
+from drake_metaloco.studies.table import EpisodeTable, interrupted_study_line, study_interrupts
 
 SPEED_FILE = "speed.json"
 
@@ -105,7 +105,7 @@ def evaluate(
         where = f"{workers} local worker process(es)"
     else:
         where = f"Ray at {ray_address}" if ray_address else f"a local Ray of {workers} CPU(s)"
-    with output_lock(out):  # one study run per folder at a time
+    with output_lock(out), study_interrupts(out):  # one study run per folder at a time
         return _evaluate_in(study, out, options, rerun_rows, run_episodes, where)
 
 
@@ -443,8 +443,8 @@ def main(argv: list[str] | None = None) -> int:
     except (EvaluationError, ScenarioError, ControllerError, OutputError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return interrupted("the episodes done are in episodes.csv; the same command runs the rest")
+    except KeyboardInterrupt as interrupt:
+        return interrupted(interrupted_study_line(interrupt))
     print((Path(summary["out"]) / "report.md").read_text())
     if summary.get("unchanged"):
         print(f"nothing new ran: {summary['out']} is left as it was", file=sys.stderr)

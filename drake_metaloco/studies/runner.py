@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import signal
@@ -117,7 +118,9 @@ def _init_worker(threads: int | None = None) -> None:
 
 def _init_pool_worker(main_pid: int, threads: int | None = None) -> None:
     # Ctrl-C is the main process's to handle: it terminates the pool, workers stay quiet.
+    # (It was blocked from before the fork: one sent since is dropped here, not raised.)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     # A worker whose main process is gone ends without a word: a result it cannot send
     # (a broken pipe) would otherwise print a traceback per worker.
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)
@@ -183,8 +186,16 @@ def map_unordered(
         import multiprocessing
 
         context = multiprocessing.get_context("fork")
-        pool = context.Pool(workers, _init_pool_worker, initargs=(os.getpid(), threads))
-        with pool:
+        with contextlib.ExitStack() as stack:
+            # Ctrl-C held while the pool starts: its workers are forked ignoring it, and
+            # the main process gets it once the pool is there to terminate on the way out.
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                pool = stack.enter_context(
+                    context.Pool(workers, _init_pool_worker, initargs=(os.getpid(), threads))
+                )
+            finally:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
             yield from pool.imap_unordered(function, items)
 
 

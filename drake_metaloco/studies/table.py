@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from drake_metaloco.programs.artifacts import atomic_write_csv
+from drake_metaloco.programs.artifacts import atomic_write_csv, deferred_interrupts, note_written
 
 _TEXT_COLUMNS = ("row", "column", "controller", "scenario", "scenario_text", "key")
 
@@ -47,8 +49,9 @@ class EpisodeTable:
             # A column first seen now (e.g. velocity_rmse_mps): rewrite with the union.
             self._columns = [*(self._columns or []), *new_columns]
             self._rewrite(self._text_rows)
-        with self.path.open("a", newline="") as file:
+        with deferred_interrupts(), self.path.open("a", newline="") as file:
             csv.DictWriter(file, fieldnames=self._columns, restval="").writerow(text_row)
+            note_written(self.path)
         self._text_rows.append(text_row)
         self.rows.append(parse_row(text_row))
 
@@ -65,6 +68,38 @@ class EpisodeTable:
     def _rewrite(self, text_rows: list[dict[str, str]]) -> None:
         """Replaces the file, atomically, by the header and these rows."""
         atomic_write_csv(self.path, text_rows, self._columns or [])
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """A Ctrl-C during a study in `out` (`interrupted_study_line` says what it leaves)."""
+
+    def __init__(self, out: Path) -> None:
+        super().__init__()
+        self.out = out
+
+
+@contextlib.contextmanager
+def study_interrupts(out: Path) -> Iterator[None]:
+    """A Ctrl-C in the block is a StudyInterrupted of `out`."""
+    try:
+        yield
+    except StudyInterrupted:
+        raise
+    except KeyboardInterrupt:
+        raise StudyInterrupted(out) from None
+
+
+def interrupted_study_line(interrupt: KeyboardInterrupt) -> str:
+    """What an interrupted study leaves: how many whole episode rows its episodes.csv holds."""
+    out = getattr(interrupt, "out", None)
+    if out is None:
+        return "no episode ran; the same command runs the study"
+    path = out / "episodes.csv"
+    text = path.read_text() if path.is_file() else ""
+    done = len(list(csv.DictReader(text[: text.rfind("\n") + 1].splitlines(keepends=True))))
+    if not done:
+        return f"no episode finished in {out}; the same command starts the study"
+    return f"{path} holds {done} finished episode(s); the same command runs the rest"
 
 
 def episode_outcomes(path: Path) -> dict[str, dict[str, Any]]:

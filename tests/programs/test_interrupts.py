@@ -4,6 +4,7 @@ Each test waits for what the program says before it sends Ctrl-C: `python -X imp
 writes a line on stderr as each module is imported, so the signal lands while the
 program is still loading the ones after it (no fixed sleep)."""
 
+import re
 import signal
 import subprocess
 import sys
@@ -113,6 +114,13 @@ def test_ctrl_c_of_a_study_in_workers_is_one_line(tmp_path):
     stderr = process.stderr.read()
     assert process.wait(timeout=10) == 130
     said = [line for line in stderr.splitlines() if line.strip() and "%|" not in line]  # no bars
-    assert said == [
-        "interrupted: the episodes done are in episodes.csv; the same command runs the rest"
-    ], stderr[-3000:]
+    assert len(said) == 1, stderr[-3000:]
+    # The line says how many episodes the file holds, and it holds them.
+    done = re.fullmatch(
+        r"interrupted: out/episodes.csv holds (\d+) finished episode\(s\); the same command "
+        "runs the rest",
+        said[0],
+    )
+    assert done, said
+    rows = (tmp_path / "out" / "episodes.csv").read_text().splitlines()[1:]
+    assert len(rows) == int(done[1]) >= 1
