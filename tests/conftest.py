@@ -1,6 +1,7 @@
 import importlib.util
 import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -17,6 +18,54 @@ OPTIONAL_PACKAGES = {
     # mbrl 0.2.0's pins do not fit Python 3.11 (benchmarks/peers_pets.py), so no extra has it.
     "mbrl": "pip install --no-deps mbrl==0.2.0",
 }
+
+
+ROOT = Path(__file__).resolve().parents[1]
+#: What running the code leaves that no one reads back: caches, whatever git ignores.
+_CACHES = ("__pycache__", ".ruff_cache", ".pytest_cache", ".hypothesis", ".egg-info")
+_TREE_AT_START = pytest.StashKey[frozenset[str] | None]()
+
+
+def tree_status() -> frozenset[str] | None:
+    """`git status --porcelain --ignored` of the checkout, caches left out (None outside
+    a git checkout)."""
+    try:
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--ignored"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    if status.returncode != 0:
+        return None
+    return frozenset(
+        line for line in status.stdout.splitlines() if not any(c in line for c in _CACHES)
+    )
+
+
+def pytest_sessionstart(session):
+    session.config.stash[_TREE_AT_START] = tree_status()
+
+
+def pytest_collection_modifyitems(config, items):
+    # tests/test_clean_tree.py runs last: it checks what the others left in the tree.
+    items.sort(key=lambda item: item.path.name == "test_clean_tree.py")
+
+
+@pytest.fixture
+def tree_changes(request):
+    """tree_changes() -> what `tree_status()` has now that it had not as the session
+    started (None outside a git checkout)."""
+    at_start = request.config.stash[_TREE_AT_START]
+
+    def changes() -> list[str] | None:
+        now = tree_status()
+        return None if at_start is None or now is None else sorted(now - at_start)
+
+    return changes
 
 
 def pytest_configure(config):

@@ -89,7 +89,14 @@ def test_no_command_pointed_at_a_shipped_folder_changes_it(monkeypatch, capsys, 
         argv += ["--seed", str(options["seed"])]
         if options["duration_s"] is not None:
             argv += ["--duration", str(options["duration_s"])]
-        if folder != Path("results") / options["study"]:
+        default = evaluate.default_output(
+            options["study"],
+            options["episodes"],
+            options["seed"],
+            options["duration_s"],
+            evaluate.get_study(options["study"]).default_episodes,
+        )
+        if folder != default:  # else a folder of its own: results/pushes-episodes20 once
             argv += ["--out", str(folder)]
         try:
             assert evaluate.main(argv) == 0
