@@ -123,10 +123,12 @@ class ProgramParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line, "error: ...", as a program's own
     refusals are (argparse prints the whole usage first), and whose usage names the
     command a user types: `module` (the program's `__name__`) gives
-    `python -m drake_metaloco.NAME`."""
+    `python -m drake_metaloco.NAME`. Its description (the module docstring) is shown as
+    written: its example commands on lines of their own, not run into the text."""
 
     def __init__(self, *args, module: str, **kwargs) -> None:
         kwargs.setdefault("prog", f"python -m drake_metaloco.{module.rsplit('.', 1)[-1]}")
+        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
         super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D102 (argparse's)

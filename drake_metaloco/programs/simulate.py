@@ -230,11 +230,28 @@ def _summary(metrics: dict, overrides: list[str] | None = None) -> str:
         lines.append(
             f"  forward-velocity RMSE to the command {metrics['velocity_rmse_mps']:.3f} m/s"
         )
-    if "mpc_step_ms_median" in metrics:
+    if metrics.get("mpc_step_ms_median") is not None:
         lines.append(f"  MPC step median {metrics['mpc_step_ms_median']:.1f} ms")
+    lines += _recognised(metrics)
     if "replay" in metrics:
         lines.append(f"  replay: {metrics['replay']}")
     return "\n".join(lines)
+
+
+def _recognised(metrics: dict) -> list[str]:
+    """What the controller recognised during the episode, as the summary says it: the leg
+    its detector found lost (any_leg), the conditions its adapter found likely (meta)."""
+    lines = []
+    if "lost_leg_detected" in metrics:
+        leg, at_s = metrics["lost_leg_detected"], metrics.get("lost_leg_detected_at_s")
+        found = f"{leg} at {at_s:.2f} s" if leg is not None and at_s is not None else leg
+        lines.append(f"  leg loss recognised: {found or 'none'}")
+    shares = metrics.get("most_likely_condition_share")
+    if isinstance(shares, dict) and shares:
+        ranked = sorted(shares.items(), key=lambda item: -item[1])
+        shown = ", ".join(f"{name} {share:.0%}" for name, share in ranked)
+        lines.append(f"  most likely condition (share of the steps): {shown}")
+    return lines
 
 
 def _parser() -> argparse.ArgumentParser:

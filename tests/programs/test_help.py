@@ -46,3 +46,16 @@ def test_help_names_the_command_and_explains_every_flag(name, monkeypatch):
     assert out.getvalue().startswith(f"usage: python -m drake_metaloco.{name} ")
     for action in parser._actions:
         assert action.help, f"{name} {action.option_strings} has no help text"
+
+
+@pytest.mark.parametrize("name", list(PROGRAMS))
+def test_help_shows_the_description_as_written(name, monkeypatch):
+    """The docstring's example commands stay on lines of their own (render_diagrams' ran
+    into its text once)."""
+    parser = _parser(PROGRAMS[name], monkeypatch)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    shown = out.getvalue().splitlines()
+    written = [line for line in parser.description.splitlines() if line.strip()]
+    assert written and all(line in shown for line in written), (name, out.getvalue())
