@@ -158,3 +158,61 @@ def test_a_line_range_snippet_selects_whole_paragraphs():
                 assert lines[0].startswith("# Study `"), path
                 assert re.match(r"\d+ episodes? per cell", lines[first - 1]), (path, first)
     assert ranges
+
+
+PROGRAM_MODULES = {
+    "simulate": "drake_metaloco.programs.simulate",
+    "train": "drake_metaloco.programs.train",
+    "meta_train": "drake_metaloco.programs.meta_train",
+    "evaluate": "drake_metaloco.studies.evaluate",
+    "stance": "drake_metaloco.programs.stance",
+    "render_diagrams": "drake_metaloco.programs.render_diagrams",
+}
+COMMAND = re.compile(rf"python -m drake_metaloco[. ]({'|'.join(PROGRAM_MODULES)})\b([^`\n]*)")
+
+
+def _program_flags(module: str) -> set[str]:
+    """The option strings of the parser the program's main builds."""
+    import importlib
+
+    from drake_metaloco.programs.cli import ProgramParser
+
+    built = []
+
+    def capture(self, *args, **kwargs):
+        built.append(self)
+        raise SystemExit
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(ProgramParser, "parse_args", capture)
+        with pytest.raises(SystemExit):
+            importlib.import_module(module).main([])
+    return {flag for action in built[0]._actions for flag in action.option_strings}
+
+
+def test_every_command_in_the_pages_and_model_cards_uses_flags_that_exist():
+    """A command a page, a report or a model card tells the reader to run has only its
+    program's flags (a model card once said `train --resume`, a flag long gone)."""
+    flags = {name: _program_flags(module) for name, module in PROGRAM_MODULES.items()}
+    pages = [ROOT / "README.md", *(ROOT / "docs").rglob("*.md")]
+    pages += [*(ROOT / "models").rglob("*.md"), *(ROOT / "results").rglob("*.md")]
+    stale, commands = [], 0
+    for page in pages:
+        text = page.read_text().replace("\\\n", " ")  # a command's continued lines
+        for program, rest in COMMAND.findall(text):
+            commands += 1
+            for flag in re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", rest):
+                if flag not in flags[program]:
+                    stale.append(f"{page.relative_to(ROOT)}: {program} {flag}")
+    assert commands >= 50, commands
+    assert stale == []
+
+
+def test_the_readme_names_every_shipped_model_of_the_a1():
+    """The README once said the A1 had no trained experts, beside four of them."""
+    readme = (ROOT / "README.md").read_text()
+    shipped = sorted(path.parent for path in (ROOT / "models" / "learned").glob("*/a1*/*.json"))
+    assert len(shipped) >= 4
+    for folder in shipped:
+        kind = "expert" if folder.parent.name == "experts" else "meta"
+        assert f"`{kind}:{folder.name}`" in readme, folder.name

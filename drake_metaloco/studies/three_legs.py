@@ -418,7 +418,7 @@ def _mirror_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
     lines, summary = grid_table(rows, labels, columns, "controller")
     lines.append(
         "\nThe mirrored meta-model is meta-trained on the same experts' data and its mirror "
-        "image (`meta_train --mirror`): the lateral force to the right and the blocked "
+        "image (`mirror: true` in its recipe): the lateral force to the right and the blocked "
         "front-left hip become conditions of their own."
     )
     grouped_bar_plot(
