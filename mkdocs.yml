@@ -3,6 +3,12 @@ site_description: A SpotMicro quadruped that learns to walk with a learned-model
 docs_dir: docs
 site_dir: site
 strict: true
+# Pages as NAME.html, links to files: the built site/ reads opened from disk too (no
+# directory listings); `mkdocs serve` serves it as well.
+use_directory_urls: false
+# Wide tables scroll sideways; included reports' headings sit below their section.
+extra_css: [stylesheets/extra.css]
+hooks: [docs/hooks/included_headings.py]
 theme:
   name: material
   features: [navigation.sections, content.code.copy]
@@ -25,6 +31,7 @@ nav:
 # The study reports and plots are included from results/ (docs/results links to it), so a
 # figure has one source: the report a study wrote.
 exclude_docs: |
+  hooks/
   results/**/*.csv
   results/**/*.json
   results/**/*.npz

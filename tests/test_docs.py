@@ -23,8 +23,19 @@ def test_the_documentation_site_builds_with_warnings_as_errors(tmp_path):
         env=os.environ | {"NO_MKDOCS_2_WARNING": "1"},
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    api = (site / "api" / "index.html").read_text()
+    # Pages are NAME.html, linked as files: the site reads opened from disk (no listings).
+    api = (site / "api.html").read_text()
     assert "MakeScenarioDiagram" in api and "ForwardModel" in api
+    assert not (site / "api").exists()
+    index = (site / "index.html").read_text()
+    assert 'href="scenarios.html"' in index and not re.search(r'href="(?!https?:)[^"#]*/"', index)
+    # Wide tables scroll sideways.
+    assert 'href="stylesheets/extra.css"' in index
+    assert "overflow-x: auto" in (site / "stylesheets" / "extra.css").read_text()
+    # An included report's title sits below the section it is in: one h1 per page.
+    studies = (site / "studies.html").read_text()
+    assert re.findall(r"<h1 id=", studies) == ["<h1 id="]
+    assert '<h3 id="study-amputation"' in studies
     # The reports are included from results/, not retyped: the page shows the report's rows.
     table1 = (ROOT / "results" / "table1" / "report.md").read_text()
     first_row = next(line for line in table1.splitlines() if line.startswith("| meta"))
@@ -216,3 +227,21 @@ def test_the_readme_names_every_shipped_model_of_the_a1():
     for folder in shipped:
         kind = "expert" if folder.parent.name == "experts" else "meta"
         assert f"`{kind}:{folder.name}`" in readme, folder.name
+
+
+def test_an_included_reports_headings_start_below_its_section(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "included_headings", ROOT / "docs" / "hooks" / "included_headings.py"
+    )
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    (tmp_path / "report.md").write_text("# Study\n\ntext\n\n## Plot\n\n```\n# not a heading\n```\n")
+    page = '# Page\n\n## Reports\n\n--8<-- "report.md"\n\n## After\n\n--8<-- "report.md:3:"\n'
+    assert hook.demote_included(page, [tmp_path]).splitlines() == [
+        *("# Page", "", "## Reports", ""),
+        *("### Study", "", "text", "", "#### Plot", "", "```", "# not a heading", "```", ""),
+        *("## After", ""),
+        *("text", "", "### Plot", "", "```", "# not a heading", "```"),
+    ]
