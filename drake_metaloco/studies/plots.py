@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from drake_metaloco.studies.runner import series_of
-from drake_metaloco.studies.stats import Rows
+from drake_metaloco.studies.stats import Rows, mean_of_present
 
 
 def pyplot():
@@ -113,7 +113,7 @@ def likelihood_plot(rows: Rows, label: str, path: Path, title: str) -> dict[int,
     padded = np.full((len(series), len(times), series[0][1].shape[1]), np.nan)
     for index, (_, values) in enumerate(series):
         padded[index, : len(values)] = values
-    likelihoods = np.nanmean(padded, axis=0)
+    likelihoods = mean_of_present(padded)
     plt = pyplot()
     figure, axis = plt.subplots(figsize=(8, 3.5))
     for index in range(likelihoods.shape[1]):

@@ -18,6 +18,15 @@ def mean_std(values: Iterable[float]) -> tuple[float, float]:
     return float(array.mean()), float(array.std(ddof=1)) if array.size > 1 else 0.0
 
 
+def mean_of_present(stack: np.ndarray) -> np.ndarray:
+    """The mean over the first axis of the values that are not NaN; NaN where none is
+    (np.nanmean warns "Mean of empty slice" there: e.g. a time no episode reached)."""
+    present = ~np.isnan(stack)
+    counts = present.sum(axis=0)
+    total = np.where(present, stack, 0.0).sum(axis=0)
+    return np.where(counts > 0, total / np.maximum(counts, 1), np.nan)
+
+
 def welch_p_value(first: Iterable[float], second: Iterable[float]) -> float:
     """Two-sided Welch t-test p-value."""
     from scipy import stats

@@ -44,6 +44,7 @@ from drake_metaloco.studies.stats import (
     grid_cell,
     grid_table,
     group_rows,
+    mean_of_present,
     mean_std,
     one_scenario_cells,
     table_head,
@@ -373,7 +374,7 @@ def _leg_loss_plot(
         if not curves:
             continue
         drawn = True
-        mean = np.nanmean(np.array(curves), axis=0)
+        mean = mean_of_present(np.array(curves))
         for index in range(mean.shape[1]):
             name = names[index] if index < len(names) else f"condition {index}"
             axis.plot(grid, smooth(mean[:, index], 5), label=name)

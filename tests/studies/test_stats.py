@@ -1,5 +1,7 @@
 """Cell statistics and the report tables' pieces."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,7 @@ from drake_metaloco.studies.stats import (
     cell_summary,
     grid_cell,
     group_rows,
+    mean_of_present,
     mean_std,
     table_head,
     table_row,
@@ -55,3 +58,12 @@ def test_a_cell_of_one_episode_shows_no_spread():
     one = [{"distance_m": 2.5, "fell": False, "desired_joint_jerk_rms": 1.0}]
     assert format_cell(cell_summary(one)) == "100 %, 2.50 m (one episode)"
     assert "±" in format_cell(cell_summary(one * 2))
+
+
+def test_the_mean_of_present_values_is_nan_where_none_is_and_warns_nowhere():
+    nan = np.nan
+    stack = np.array([[1.0, nan, nan], [3.0, 4.0, nan]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # np.nanmean: "Mean of empty slice" at the last
+        mean = mean_of_present(stack)
+    np.testing.assert_array_equal(mean, [2.0, 4.0, nan])
