@@ -38,6 +38,8 @@ from drake_metaloco.programs.artifacts import (
     is_regular_or_new,
     json_text,
     safe_file_name,
+    written_line,
+    written_mark,
 )
 from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.programs.output_paths import check_output_paths, check_outputs, output_path
@@ -237,11 +239,35 @@ def _summary(metrics: dict, overrides: list[str] | None = None) -> str:
         lines.append(
             f"  forward-velocity RMSE to the command {metrics['velocity_rmse_mps']:.3f} m/s"
         )
-    if "mpc_step_ms_median" in metrics:
+    if metrics.get("mpc_step_ms_median") is not None:
         lines.append(f"  MPC step median {metrics['mpc_step_ms_median']:.1f} ms")
+    lines += _recognised(metrics)
     if "replay" in metrics:
         lines.append(f"  replay: {metrics['replay']}")
     return "\n".join(lines)
+
+
+def _recognised(metrics: dict) -> list[str]:
+    """What the controller recognised during the episode, as the summary says it: the leg
+    its detector found lost (any_leg), the first motor found blocked (adaptive), the
+    conditions its adapter found likely (meta)."""
+    lines = []
+    if "lost_leg_detected" in metrics:
+        leg, at_s = metrics["lost_leg_detected"], metrics.get("lost_leg_detected_at_s")
+        found = f"{leg} at {at_s:.2f} s" if leg is not None and at_s is not None else leg
+        lines.append(f"  leg loss recognised: {found or 'none'}")
+    if "blocked_joint_detected" in metrics:
+        joint, at_s = metrics["blocked_joint_detected"], metrics.get("blocked_joint_detected_at_s")
+        found = f"{joint} at {at_s:.2f} s" if joint is not None and at_s is not None else joint
+        count = metrics.get("blocked_joints_detected") or 0
+        more = f" (and {count - 1} more)" if count > 1 else ""
+        lines.append(f"  blocked motor recognised: {found or 'none'}{more}")
+    shares = metrics.get("most_likely_condition_share")
+    if isinstance(shares, dict) and shares:
+        ranked = sorted(shares.items(), key=lambda item: -item[1])
+        shown = ", ".join(f"{name} {share:.0%}" for name, share in ranked)
+        lines.append(f"  most likely condition (share of the steps): {shown}")
+    return lines
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -287,6 +313,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    mark = written_mark()
     try:
         check_outputs(
             parser, args, extra=[(CONDITIONS_CSV, _condition_series_path(args.metrics_json))]
@@ -340,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return interrupted("no replay or metrics written")
+        return interrupted(written_line(mark, "no replay or metrics written"))
     if metrics["diverged"]:
         print(
             f"error: the simulation diverged at {metrics['diverged_at_s']:.2f} s; the metrics "

@@ -44,6 +44,7 @@ from drake_metaloco.studies.stats import (
     grid_cell,
     grid_table,
     group_rows,
+    mean_of_present,
     mean_std,
     one_scenario_cells,
     table_head,
@@ -373,7 +374,7 @@ def _leg_loss_plot(
         if not curves:
             continue
         drawn = True
-        mean = np.nanmean(np.array(curves), axis=0)
+        mean = mean_of_present(np.array(curves))
         for index in range(mean.shape[1]):
             name = names[index] if index < len(names) else f"condition {index}"
             axis.plot(grid, smooth(mean[:, index], 5), label=name)
@@ -418,7 +419,7 @@ def _mirror_report(rows: Rows, out: Path) -> tuple[str, dict[str, Any]]:
     lines, summary = grid_table(rows, labels, columns, "controller")
     lines.append(
         "\nThe mirrored meta-model is meta-trained on the same experts' data and its mirror "
-        "image (`meta_train --mirror`): the lateral force to the right and the blocked "
+        "image (`mirror: true` in its recipe): the lateral force to the right and the blocked "
         "front-left hip become conditions of their own."
     )
     grouped_bar_plot(
