@@ -20,8 +20,8 @@ from drake_metaloco.blocks.perturbations.motor_fault import MotorFaultConfig
 from drake_metaloco.blocks.perturbations.push import PushConfig
 from drake_metaloco.blocks.plant import check_plant_config, default_plant_config
 from drake_metaloco.blocks.schedule import MAX_TIME_S, ConfigError, check_number
+from drake_metaloco.learning.yaml_limits import YamlLimitError, check_yaml_limits, read_limited_text
 from drake_metaloco.robots import DEFAULT_ROBOT, mirrored_name, robot_description, robot_names
-from drake_metaloco.yaml_limits import YamlLimitError, check_yaml_limits, read_limited_text
 
 __all__ = [  # the block configs a scenario is made of, importable from here too
     "AmputationConfig",

@@ -14,7 +14,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from drake_metaloco.yaml_limits import YamlLimitError, read_limited_text
+from drake_metaloco.learning.yaml_limits import YamlLimitError, read_limited_text
 
 
 class RecipeError(ValueError):

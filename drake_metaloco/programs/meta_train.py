@@ -418,6 +418,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_outputs(parser, args, {"--out": [f"{META_MODELS}/*"]})  # remade there
         set_torch_threads(args.threads)
+        if (args.out / META_CURVE_FILE).is_file():  # finished: refused before the recipe
+            check_out(args.out)
         check_output_folder(args.out)
         values = apply_overrides(read_recipe_file(args.recipe), args.set)
         recipe = MetaTrainingRecipe.from_dict(values)

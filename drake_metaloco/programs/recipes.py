@@ -25,9 +25,9 @@ from drake_metaloco.learning.settings import (  # noqa: F401 (the programs' one 
     check_types,
     read_text_file,
 )
+from drake_metaloco.learning.yaml_limits import YamlLimitError, check_yaml_limits, one_line
 from drake_metaloco.programs.cli import ProgramParser
 from drake_metaloco.programs.output_paths import output_path
-from drake_metaloco.yaml_limits import YamlLimitError, check_yaml_limits, one_line
 
 RECIPE_FILE = "recipe.yaml"
 

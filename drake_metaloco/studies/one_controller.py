@@ -19,6 +19,7 @@ import numpy as np
 from drake_metaloco.blocks.controllers import ADAPTIVE, ANY_LEG
 from drake_metaloco.robots import robot_description
 from drake_metaloco.studies import stats
+from drake_metaloco.studies.plots import grouped_bar_plot
 from drake_metaloco.studies.registry import DEFAULT_EXPERT, META_FOUR, Study, register, seeds
 from drake_metaloco.studies.runner import EpisodeTask
 from drake_metaloco.studies.sudden_events import PUSH_DURATION_S, PUSH_WINDOW_S
@@ -158,6 +159,18 @@ def _report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
             verdict = "met" if ok else "**not met**"
             entries["target_met"] = ok
         lines.append(stats.table_row(cell.name, f"`{cell.specialist}`", *texts, verdict))
+    by_row = {
+        label: {name: entries[label] for name, entries in summary.items() if label in entries}
+        for label in labels
+    }
+    grouped_bar_plot(
+        by_row,
+        labels,
+        list(summary),
+        out / "distance_per_cell.png",
+        "one controller for every condition: distance in each cell",
+        figsize=(max(9.0, 0.45 * len(summary)), 4.0),
+    )
     summary["cells_meeting_target"] = met
     summary["cells_measured"] = measured
     lines.append(

@@ -166,7 +166,9 @@ def test_an_unknown_controller_lists_every_kind():
         "valid controllers: stand, random, random_unconstrained, "
         "expert:NAME|PATH[?PLANNER_OR_MPC_OPTION=VALUE&...], "
         "meta:NAME|PATH[?ADAPTER_OR_PLANNER_OPTION=VALUE&...], "
-        "any_leg[?four_legged=LEG&DETECTOR_PLANNER_OR_MPC_OPTION=VALUE&...]"
+        "any_leg[?four_legged=LEG&DETECTOR_PLANNER_OR_MPC_OPTION=VALUE&...], "
+        "adaptive[?OPTION=VALUE&...] (any_leg?meta=four_conditions&fault_aware=true&"
+        "fault_stance=true&blocked_knee_offset_rad=0.27)"
     )
 
 

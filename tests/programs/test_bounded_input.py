@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
+from drake_metaloco.learning.yaml_limits import MAX_YAML_CHARS, MAX_YAML_DEPTH, MAX_YAML_NODES
 from drake_metaloco.programs import meta_train, simulate, train
 from drake_metaloco.scenario import MAX_LIST_ENTRIES
 from drake_metaloco.studies import evaluate, runner
 from drake_metaloco.studies.runner import EvaluationError, check_reachable
-from drake_metaloco.yaml_limits import MAX_YAML_CHARS, MAX_YAML_DEPTH, MAX_YAML_NODES
 
 
 def laughs(levels: int = 9) -> str:
@@ -84,8 +84,8 @@ def test_a_recipe_or_set_value_beyond_a_yaml_limit_is_refused_quickly(
 
 
 def test_the_shipped_scenarios_and_recipes_are_within_the_limits():
+    from drake_metaloco.learning.yaml_limits import check_yaml_limits
     from drake_metaloco.scenario import default_scenarios_file
-    from drake_metaloco.yaml_limits import check_yaml_limits
 
     root = Path(__file__).resolve().parents[2]
     files = [default_scenarios_file(), *root.glob("recipes/**/*.yaml")]

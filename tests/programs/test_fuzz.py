@@ -22,12 +22,12 @@ from drake_metaloco.learning.meta.adaptation import ADAPTATION_SIZES, Adaptation
 from drake_metaloco.learning.meta.reptile import ReptileConfig
 from drake_metaloco.learning.planning.mpc_config import MpcConfig
 from drake_metaloco.learning.planning.options import SIZE_RANGES
+from drake_metaloco.learning.yaml_limits import MAX_YAML_DEPTH, MAX_YAML_NODES
 from drake_metaloco.programs import meta_train, simulate, train
 from drake_metaloco.programs.meta_train import REPTILE_SIZES, MetaTrainingRecipe
 from drake_metaloco.programs.train_recipe import MAX_TRAINING_SEED, TrainingConfig
 from drake_metaloco.studies import evaluate
 from drake_metaloco.studies.runner import MAX_EPISODES
-from drake_metaloco.yaml_limits import MAX_YAML_DEPTH, MAX_YAML_NODES
 
 #: Examples per test: the suite's fuzzing tries the sum of these per run (see the report).
 EXAMPLES = {"flags": 500, "training": 1000, "meta_training": 1000, "controllers": 300, "study": 500}

@@ -32,7 +32,7 @@ def _made_up_rows(study, episodes=2):
 #: Their plot is of the condition likelihoods over the episode: none without time series.
 PLOTS_OF_SERIES_ONLY = {"sequence", "decreasing_friction", "a1_sequence"}
 #: One controller over several scenarios: the table's lines are the scenarios (columns).
-LINES_ARE_COLUMNS = {"expert", "velocity_tracking", "a1_expert"}
+LINES_ARE_COLUMNS = {"expert", "velocity_tracking", "a1_expert", "one_controller"}
 
 
 @pytest.mark.filterwarnings("ignore:No artists with labels")
