@@ -31,7 +31,7 @@ from drake_metaloco.studies.runner import MAX_EPISODES
 
 #: Examples per test: the suite's fuzzing tries the sum of these per run (see the report).
 EXAMPLES = {"flags": 500, "training": 1000, "meta_training": 1000, "controllers": 300, "study": 500}
-EXAMPLES |= {"yaml_limits": 200, "loaders": 60, "sizes": 300}
+EXAMPLES |= {"yaml_limits": 200, "loaders": 60, "sizes": 300, "output_paths": 150}
 
 
 def fuzz(examples: int) -> settings:
@@ -409,3 +409,51 @@ def test_a_size_beyond_its_range_is_refused_by_name_before_allocation(setting):
         argv = ["--set", "experts=[default]", "--set", f"{name}={value}", "--out", "{OUT}"]
         line = refused_leaving_nothing(meta_train, argv)
     assert f"{name.rpartition('.')[2]} must be in [" in line, line
+
+
+# Output paths ---------------------------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED_PLACES = (
+    "models/learned",
+    "models/learned/experts/default",
+    "models/learned/experts/default/expert.json",
+    "models/learned/meta/four_conditions/meta_model.pt",
+    "results",
+    "results/table1/report.md",
+    "results/pushes",
+)
+
+
+@st.composite
+def shipped_output(draw) -> tuple[Path, bool]:
+    """A path that resolves into a shipped folder: a shipped place, maybe a new name below
+    it, written absolute or through `..` detours, or reached through a symlink made in a
+    temporary folder; and whether it goes through that link."""
+    place = draw(st.sampled_from(SHIPPED_PLACES))
+    below = draw(st.lists(LETTERS, max_size=2))
+    detour = draw(st.sampled_from(["", "models/../", "results/../models/../"]))
+    through_link = draw(st.booleans())
+    return Path(detour + place, *below), through_link
+
+
+@fuzz(EXAMPLES["output_paths"])
+@given(shipped_output(), st.sampled_from(["--output", "--metrics-json", "evaluate --out"]))
+def test_an_output_that_resolves_into_a_shipped_folder_is_refused(output, flag):
+    relative, through_link = output
+    with tempfile.TemporaryDirectory() as links:
+        target = ROOT / relative
+        if through_link:
+            (Path(links) / "shipped").symlink_to(ROOT / relative.parts[0])
+            target = Path(links) / "shipped" / Path(*relative.parts[1:])
+        existed = target.exists()
+        stamp = target.stat().st_mtime_ns if existed else None
+        if flag == "evaluate --out":
+            argv = ["--study", "velocity_tracking", "--episodes", "1", "--out", str(target)]
+            line = refused_leaving_nothing(evaluate, argv)
+        else:
+            argv = ["--scenario", "default", "--duration", "0.02", flag, str(target)]
+            line = refused_leaving_nothing(simulate, argv)
+        assert "models/learned" in line or "results" in line, line
+        assert target.exists() == existed
+        assert (target.stat().st_mtime_ns if existed else None) == stamp
