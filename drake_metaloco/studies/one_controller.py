@@ -183,7 +183,51 @@ def _report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
     return "\n".join(lines), summary
 
 
+#: The blocked motors that walked worst untrained (own seeds 50-51), each with the expert
+#: trained on it: whether the fault can be walked at all, and how near `adaptive` comes.
+FAULT_BOUNDS = (
+    "blocked_rear_right_knee_bent",
+    "blocked_front_right_knee_straight",
+    "blocked_front_left_hip_pitch_forward",
+)
+BOUND_ROW = "expert trained on the fault"
+
+
+def _bound_tasks(episodes: int, seed: int) -> list[EpisodeTask]:
+    tasks = []
+    for scenario in FAULT_BOUNDS:
+        expert = "expert:fault_bound_" + scenario.removeprefix("blocked_")
+        for label, controller in ((BOUND_ROW, expert), ("adaptive", ADAPTIVE)):
+            for s in seeds(seed, episodes):
+                tasks.append(EpisodeTask(label, scenario, controller, scenario, s))
+    return tasks
+
+
+def _bound_report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
+    labels = [BOUND_ROW, "adaptive"]
+    lines, summary = stats.grid_table(rows, labels, list(FAULT_BOUNDS), "controller")
+    lines.append(
+        "\nEach scenario blocks one motor 0.35 rad off its nominal angle from the start "
+        "(`scenarios.yaml`); the expert was fine-tuned there from the default expert, told "
+        "of the fault (its box pinned at the blocked angle). `adaptive` never saw a fault "
+        "on these joints, but its meta-model saw the front-right hip pitch's (the mirror of "
+        "the front-left's)."
+    )
+    grouped_bar_plot(
+        summary, labels, list(FAULT_BOUNDS), out / "distance_per_fault.png", "blocked motors"
+    )
+    return "\n".join(lines), summary
+
+
 register(
+    Study(
+        "fault_upper_bounds",
+        "the upper bound of three blocked motors: an expert trained on each, against the "
+        "adaptive controller that never was",
+        10,
+        _bound_tasks,
+        _bound_report,
+    ),
     Study(
         STUDY,
         "one controller for every condition (the adaptive one) against each cell's "
@@ -191,5 +235,5 @@ register(
         10,
         _tasks,
         _report,
-    )
+    ),
 )

@@ -30,6 +30,7 @@ LISTED = (
     "pushes",
     "all_at_once",
     "one_controller",
+    "fault_upper_bounds",
     "mirror_lateral_force",
     "sampling_ablation",
     "velocity_tracking",
