@@ -302,3 +302,35 @@ def test_the_adaptive_controller_still_finds_a_lost_leg():
 def test_bad_adaptive_options_are_refused_by_name(spec, message):
     with pytest.raises(ControllerError, match=message):
         make_controller(spec)
+
+
+def _adaptive_actions(controller, condition: str, steps: int = 6) -> np.ndarray:
+    """The four-legged MPC's actions over `steps` steps while its adapter reports
+    `condition` (a fixed `adapted_model`), from the nominal pose."""
+    import dataclasses
+
+    adapter, mpc = controller.adapter, controller.mpc
+    adapted = adapter.GetOutputPort("adapted_model").Eval(adapter.CreateDefaultContext())
+    index = adapter.condition_names.index(condition)
+    adapted = dataclasses.replace(adapted, condition_index=index, condition_name=condition)
+    context = mpc.CreateDefaultContext()
+    mpc.GetInputPort("adapted_model").FixValue(context, adapted)
+    mpc.GetInputPort("blocked_joints").FixValue(context, np.zeros(ROBOT.num_joints))
+    actions = []
+    for step in range(steps):
+        actions.append(_step(mpc, context, _observation(), None, step * 0.02))
+    return np.array(actions)
+
+
+def test_nominal_in_keeps_the_meta_models_box_while_its_adapter_finds_that_condition():
+    controller = make_controller(f"adaptive?{TINY}&hip_roll_out=0.3&nominal_in=slippery")
+    hip_roll = ROBOT.joint_index("front_left_hip_roll")
+    spread = _adaptive_actions(controller, "default")[-1, hip_roll]
+    nominal = _adaptive_actions(controller, "slippery")[-1, hip_roll]
+    assert 0.2 - 1e-6 <= spread <= 0.4 + 1e-6  # the spread box: 0.3 ± 0.1 rad
+    assert -0.1 - 1e-6 <= nominal <= 0.1 + 1e-6  # the meta-model's own: 0 ± 0.1 rad
+
+
+def test_nominal_in_refuses_a_condition_the_meta_model_does_not_have():
+    with pytest.raises(ControllerError, match="nominal_in names icy; the meta-model's"):
+        make_controller("adaptive?nominal_in=icy")
