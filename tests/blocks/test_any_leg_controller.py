@@ -284,7 +284,10 @@ def test_the_adaptive_controller_holds_a_blocked_joint_where_it_is_and_loses_no_
 
 def test_the_adaptive_controller_still_finds_a_lost_leg():
     scenario = load_scenario("default", text="{amputations: [{leg: rear_right, start_s: 0.3}]}")
-    log = EpisodeRunner(MakeScenarioDiagram(scenario, make_controller(f"adaptive?{TINY}"))).run(
+    # Each planner keeps its horizon (the meta-model's 10, the told experts' 15): the warm
+    # start of one does not fit the other.
+    controller = make_controller("adaptive?population=16&iterations=1")
+    log = EpisodeRunner(MakeScenarioDiagram(scenario, controller)).run(
         duration_s=0.5, seed=4, stop_on_fall=False
     )
     assert log.extras["lost_leg_detected"] == "rear_right"

@@ -227,7 +227,7 @@ class LegLossMpc(JointTargetController):
             load_parameters_into(member.model, adapted.parameters, adapted.delta_normalization)
             latent = adapted.latent.to(self._device)
         planner.generator.manual_seed(self.seed(context) * 1_000_003 + self.step_index(context))
-        planner.warm_start = warm_start
+        planner.warm_start = _fitting(warm_start, planner)
         action = planner.plan(
             torch.tensor(observation, dtype=torch.float32, device=self._device),
             torch.tensor(history, dtype=torch.float32),
@@ -288,6 +288,15 @@ class LegLossMpc(JointTargetController):
             "mpc_step_ms_median": float(np.median(step_times)) if step_times else None,
             "mpc_model_evaluations_per_step": self.model_evaluations_per_step,
         }
+
+
+def _fitting(warm_start: Any, planner: Planner) -> Any:
+    """`warm_start` if it was planned over `planner`'s horizon, else None (a cold start):
+    the meta-model's four-legged planner and the told experts' differ (H 10 and H 15)."""
+    if warm_start is None:
+        return None
+    shape = np.shape(warm_start)
+    return warm_start if len(shape) >= 2 and shape[-2] == planner.horizon else None
 
 
 def _box(planner: Planner) -> tuple[torch.Tensor, torch.Tensor]:
