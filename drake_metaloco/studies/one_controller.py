@@ -169,7 +169,8 @@ def _report(rows: stats.Rows, out: Path) -> tuple[str, dict[str, Any]]:
         list(summary),
         out / "distance_per_cell.png",
         "one controller for every condition: distance in each cell",
-        figsize=(max(9.0, 0.45 * len(summary)), 4.0),
+        figsize=(max(9.0, 0.45 * len(summary)), 5.5),
+        label_rotation=60.0,
     )
     summary["cells_meeting_target"] = met
     summary["cells_measured"] = measured

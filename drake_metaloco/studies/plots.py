@@ -56,7 +56,13 @@ def bar_plot(summary: dict[str, Any], path: Path, title: str, keys=None) -> None
 
 
 def grouped_bar_plot(
-    summary, labels, columns, path: Path, title: str | None = None, figsize=(9, 3.8)
+    summary,
+    labels,
+    columns,
+    path: Path,
+    title: str | None = None,
+    figsize=(9, 3.8),
+    label_rotation: float = 0.0,
 ) -> None:
     """Mean distances of `summary[label][column]`: a group of bars per column."""
     plt = pyplot()
@@ -69,6 +75,10 @@ def grouped_bar_plot(
         positions = np.arange(len(columns)) + (index - len(labels) / 2 + 0.5) * width
         axis.bar(positions, means, width, yerr=stds, capsize=2, label=label)
     axis.set_xticks(range(len(columns)), columns)
+    if label_rotation:
+        axis.tick_params(axis="x", labelrotation=label_rotation, labelsize=7)
+        for tick in axis.get_xticklabels():
+            tick.set_horizontalalignment("right")
     axis.set_ylabel("distance in 10 s (m)")
     if title is not None:
         axis.set_title(title, fontsize=9)
