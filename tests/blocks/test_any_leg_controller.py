@@ -337,3 +337,18 @@ def test_nominal_in_keeps_the_meta_models_box_while_its_adapter_finds_that_condi
 def test_nominal_in_refuses_a_condition_the_meta_model_does_not_have():
     with pytest.raises(ControllerError, match="nominal_in names icy; the meta-model's"):
         make_controller("adaptive?nominal_in=icy")
+
+
+def test_a_warm_start_of_another_horizon_is_cut_or_held_at_its_last_step():
+    from types import SimpleNamespace
+
+    from drake_metaloco.blocks.controllers.any_leg import _fitting
+
+    plan = torch.arange(2 * 10 * 3, dtype=torch.float32).reshape(2, 10, 3)
+    longer = _fitting(plan, SimpleNamespace(horizon=15))
+    assert longer.shape == (2, 15, 3)
+    torch.testing.assert_close(longer[:, :10], plan)
+    torch.testing.assert_close(longer[:, 10:], plan[:, -1:].expand(2, 5, 3))
+    torch.testing.assert_close(_fitting(plan, SimpleNamespace(horizon=4)), plan[:, :4])
+    assert _fitting(plan, SimpleNamespace(horizon=10)) is plan
+    assert _fitting(None, SimpleNamespace(horizon=15)) is None
