@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from drake_metaloco.__main__ import COMMANDS
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -171,14 +173,7 @@ def test_a_line_range_snippet_selects_whole_paragraphs():
     assert ranges
 
 
-PROGRAM_MODULES = {
-    "simulate": "drake_metaloco.programs.simulate",
-    "train": "drake_metaloco.programs.train",
-    "meta_train": "drake_metaloco.programs.meta_train",
-    "evaluate": "drake_metaloco.studies.evaluate",
-    "stance": "drake_metaloco.programs.stance",
-    "render_diagrams": "drake_metaloco.programs.render_diagrams",
-}
+PROGRAM_MODULES = COMMANDS  # every program by the name `python -m drake_metaloco` takes
 COMMAND = re.compile(rf"python -m drake_metaloco[. ]({'|'.join(PROGRAM_MODULES)})\b([^`\n]*)")
 
 

@@ -275,3 +275,13 @@ def portable_path(path: str | os.PathLike) -> str:
         return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
         return str(path)
+
+
+def atomic_save_figure(figure: Any, path: Path, dpi: int = 110) -> None:
+    """Writes a matplotlib `figure` to `path` whole or not at all, then closes it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        atomic_write_file(path, lambda temporary: figure.savefig(temporary, dpi=dpi))
+    finally:
+        plt.close(figure)

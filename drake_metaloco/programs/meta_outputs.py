@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from drake_metaloco.programs.artifacts import atomic_write_file, output_lock
+from drake_metaloco.programs.artifacts import atomic_save_figure, output_lock
 from drake_metaloco.programs.recipes import RECIPE_FILE
 
 META_LOG_FILE = "meta_training_log.csv"
@@ -35,10 +35,7 @@ def plot_meta_learning_curve(log_path: Path, path: Path) -> None:
     axes.grid(alpha=0.3)
     axes.legend(fontsize=8)
     figure.tight_layout()
-    try:
-        atomic_write_file(path, lambda temporary: figure.savefig(temporary, dpi=110))
-    finally:
-        plt.close(figure)
+    atomic_save_figure(figure, path)
 
 
 def complete_missing_curve(out: Path, recipe: str, finished_file: str) -> str | None:

@@ -10,7 +10,7 @@ import torch
 from drake_metaloco.blocks.observation import reward_indices
 from drake_metaloco.episode import EpisodeLog
 from drake_metaloco.learning.planning.mpc_config import MpcConfig, make_reward
-from drake_metaloco.programs.artifacts import atomic_write_file
+from drake_metaloco.programs.artifacts import atomic_save_figure
 from drake_metaloco.robots import RobotDescription
 
 LOG_FILE = "training_log.csv"
@@ -71,7 +71,4 @@ def plot_learning_curve(rows: list[dict[str, Any]], condition: str, path: Path) 
     bottom.legend()
     bottom.grid(alpha=0.3)
     figure.tight_layout()
-    try:
-        atomic_write_file(path, lambda temporary: figure.savefig(temporary, dpi=110))
-    finally:
-        plt.close(figure)
+    atomic_save_figure(figure, path)

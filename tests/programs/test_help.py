@@ -6,16 +6,10 @@ import io
 
 import pytest
 
+from drake_metaloco.__main__ import COMMANDS
 from drake_metaloco.programs.cli import ProgramParser
 
-PROGRAMS = {
-    "simulate": "drake_metaloco.programs.simulate",
-    "train": "drake_metaloco.programs.train",
-    "meta_train": "drake_metaloco.programs.meta_train",
-    "evaluate": "drake_metaloco.studies.evaluate",
-    "stance": "drake_metaloco.programs.stance",
-    "render_diagrams": "drake_metaloco.programs.render_diagrams",
-}
+PROGRAMS = COMMANDS
 
 
 class _ParsedError(Exception):

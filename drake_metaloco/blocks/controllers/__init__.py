@@ -264,21 +264,21 @@ def _make_any_leg(query: str, *, device: str, robot: RobotDescription) -> System
         four_legged_meta = None
         if meta is not None:
             from drake_metaloco.blocks.controllers.meta_adapter import (
-                load_meta_controller,
+                load_meta_parts,
                 resolve_meta_model,
             )
 
-            walker = load_meta_controller(
+            meta_model, own, adaptation, _ = load_meta_parts(
                 resolve_meta_model(str(meta)),
                 device=device,
                 planner_overrides=planner_overrides,
                 robot=robot,
             )
             stance = {k: v for k, v in mpc_overrides.items() if k in STANCE_OPTION_NAMES}
-            walking = _with_stance_overrides(walker.mpc.config, stance, robot)
-            four_legged_meta = (walker.adapter.meta_model, walking, walker.adapter.config)
+            walking = _with_stance_overrides(own, stance, robot)
+            four_legged_meta = (meta_model, walking, adaptation)
             centers = _meta_condition_centers(
-                walker.adapter.condition_names, nominal_in, walker.mpc.config, walking, robot
+                tuple(meta_model.condition_names), nominal_in, own, walking, robot
             )
         return LegLossController(
             experts,

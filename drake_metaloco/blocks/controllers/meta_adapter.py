@@ -295,6 +295,30 @@ def load_meta_controller(
     fields) replace the shipped adapter settings, e.g. {"inner_steps": 0};
     `planner_overrides` the planner and its options, e.g. {"horizon": 20}."""
     robot = robot if robot is not None else robot_description()
+    meta_model, mpc_config, adaptation, centers = load_meta_parts(
+        directory,
+        device=device,
+        adaptation_overrides=adaptation_overrides,
+        planner_overrides=planner_overrides,
+        robot=robot,
+    )
+    return MetaController(
+        meta_model, mpc_config, adaptation, condition_centers=centers, device=device, robot=robot
+    )
+
+
+def load_meta_parts(
+    directory: Path,
+    *,
+    device: str = "cpu",
+    adaptation_overrides: dict | None = None,
+    planner_overrides: dict | None = None,
+    robot: RobotDescription | None = None,
+) -> tuple[MetaModel, MpcConfig, AdaptationConfig, list[tuple[float, ...] | None] | None]:
+    """What `load_meta_controller` builds its controller from: θ* with its latents, the
+    MPC settings, the adapter settings and each condition's box centre (None: none), with
+    the same overrides and errors."""
+    robot = robot if robot is not None else robot_description()
     meta_model = MetaModel.load(directory / META_MODEL_FILE, device=device)
     config_path = directory / META_CONFIG_FILE
     values = read_model_settings(config_path, ("mpc", "adaptation"))
@@ -329,6 +353,4 @@ def load_meta_controller(
             adaptation = dataclasses.replace(adaptation, **adaptation_overrides)
         except (ValueError, TypeError) as error:
             raise ValueError(f"adapter options {adaptation_overrides}: {error}") from None
-    return MetaController(
-        meta_model, mpc_config, adaptation, condition_centers=centers, device=device, robot=robot
-    )
+    return meta_model, mpc_config, adaptation, centers
